@@ -1,0 +1,225 @@
+"""FMI plumbing shared by the three component slaves (written once).
+
+A component declares its ports as a table of :class:`Port` and implements three hooks:
+``_compute_outputs`` (outputs from state and current inputs), ``_step`` (advance the
+internal state) and ``_internal_state`` / ``_restore_internal_state`` (everything that is
+not a registered variable, as JSON-serialisable data). This base class then
+
+- registers every port with pythonfmu (causality, variability, description, start);
+- computes outputs lazily, so an output with direct feedthrough reflects inputs set at the
+  current communication point (FMI 2.0 allows get-after-set before the next doStep);
+- rejects NaN/infinite inputs and non-physical parameters with an exception whose message
+  names the variable (pythonfmu turns it into an fmi2Fatal status plus a log message);
+- saves and restores the *whole* state (registered variables and internal state) for
+  fmi2GetFMUstate/SetFMUstate and their serialisation.
+
+Units, min/max and output dependencies are not expressible through pythonfmu; the build
+(``wmr_cosim.build``) writes them into modelDescription.xml from the same ``Port`` table.
+
+This module is bundled into each FMU inside a package whose name is unique to that FMU (see
+``wmr_cosim.build``), so it only uses relative imports of its siblings.
+"""
+
+from __future__ import annotations
+
+import copy
+import ctypes
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, ClassVar
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Initial
+
+
+@dataclass(frozen=True)
+class Port:
+    """One FMI variable of a component.
+
+    ``depends_on`` (outputs only): the inputs with direct feedthrough to this output within a
+    communication point; ``()`` means none.
+    """
+
+    name: str
+    causality: str  # "input", "output" or "parameter"
+    unit: str  # SI unit ("1" for dimensionless, "" for none)
+    description: str
+    start: float = 0.0
+    min: float | None = None
+    max: float | None = None
+    integer: bool = False
+    depends_on: tuple[str, ...] = ()
+
+
+_CAUSALITY = {
+    "input": Fmi2Causality.input,
+    "output": Fmi2Causality.output,
+    "parameter": Fmi2Causality.parameter,
+}
+
+
+def _compensate_pythonfmu_decref(resources: str | None) -> None:
+    """Give the FMU's script module dict the reference pythonfmu 0.7 takes away.
+
+    pythonfmu's fmi2Instantiate calls Py_DECREF on the script module's ``__dict__``, a
+    reference it only borrowed. Our scripts merely re-export the slave class, so after the
+    first instantiation the dict is freed and the next instantiation in the same process
+    fails or crashes, whatever the host. The slave's ``__init__`` runs once per
+    instantiation (and per reset, where the extra reference just leaks), so one increment
+    here balances the books for every host. Not needed when not loaded by pythonfmu.
+    """
+    if not resources:
+        return
+    try:
+        name = (Path(resources) / "slavemodule.txt").read_text().strip()
+    except OSError:
+        return  # not inside an FMU (plain Python use, or the build)
+    module = sys.modules.get(name)
+    if module is not None:
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(module.__dict__))
+
+
+class ComponentSlave(Fmi2Slave):
+    """Base class of the project's pythonfmu slaves."""
+
+    PORTS: ClassVar[tuple[Port, ...]] = ()
+    # description and default experiment are applied per instance, since the pythonfmu
+    # base __init__ resets them
+    MODEL_DESCRIPTION: ClassVar[str] = ""
+    DEFAULT_STOP_TIME: ClassVar[float] = 1.0
+    DEFAULT_STEP: ClassVar[float] = 1e-3
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        _compensate_pythonfmu_decref(self.resources)
+        from pythonfmu import DefaultExperiment
+
+        self.author = "wmr-cosim"
+        self.description = self.MODEL_DESCRIPTION
+        self.license = "MIT"
+        self.default_experiment = DefaultExperiment(
+            start_time=0.0, stop_time=self.DEFAULT_STOP_TIME, step_size=self.DEFAULT_STEP
+        )
+        self._inputs = tuple(p.name for p in self.PORTS if p.causality == "input")
+        self._parameters = tuple(p.name for p in self.PORTS if p.causality == "parameter")
+        self._output_cache: dict[str, float] | None = None
+        self._initialized = False
+        for port in self.PORTS:
+            if port.causality != "output":
+                object.__setattr__(self, port.name, int(port.start) if port.integer else port.start)
+            self._register(port)
+
+    # -- registration -------------------------------------------------------------------
+    def _register(self, port: Port) -> None:
+        kind = Integer if port.integer else Real
+        if port.causality == "output":
+            self.register_variable(
+                kind(
+                    port.name,
+                    causality=Fmi2Causality.output,
+                    variability=Fmi2Variability.discrete
+                    if port.integer
+                    else Fmi2Variability.continuous,
+                    initial=Fmi2Initial.exact,
+                    description=port.description,
+                    getter=lambda name=port.name: self._output(name),
+                )
+            )
+            return
+        variability = (
+            Fmi2Variability.fixed
+            if port.causality == "parameter"
+            else (Fmi2Variability.discrete if port.integer else Fmi2Variability.continuous)
+        )
+
+        def setter(value: Any, name: str = port.name) -> None:
+            object.__setattr__(self, name, value)
+            self._output_cache = None  # outputs may depend directly on this value
+
+        self.register_variable(
+            kind(
+                port.name,
+                causality=_CAUSALITY[port.causality],
+                variability=variability,
+                initial=Fmi2Initial.exact,
+                description=port.description,
+                start=port.start,
+                getter=lambda name=port.name: getattr(self, name),
+                setter=setter,
+            )
+        )
+
+    def _output(self, name: str) -> float:
+        if self._output_cache is None:
+            self._output_cache = self._compute_outputs()
+        return self._output_cache[name]
+
+    # -- hooks for the components ---------------------------------------------------------
+    def _setup(self) -> None:
+        """Check parameters and (re)build the internal state from them."""
+        raise NotImplementedError
+
+    def _compute_outputs(self) -> dict[str, float]:
+        raise NotImplementedError
+
+    def _step(self, current_time: float, step_size: float) -> None:
+        raise NotImplementedError
+
+    def _internal_state(self) -> dict[str, Any]:
+        raise NotImplementedError
+
+    def _restore_internal_state(self, state: dict[str, Any]) -> None:
+        raise NotImplementedError
+
+    # -- FMI callbacks ------------------------------------------------------------------
+    def exit_initialization_mode(self) -> None:
+        self._check_finite(self._parameters + self._inputs)
+        self._setup()
+        self._initialized = True
+        self._output_cache = None
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        if not self._initialized:  # a host that skipped initialization mode
+            self.exit_initialization_mode()
+        if not (step_size > 0.0 and math.isfinite(step_size)):
+            raise ValueError(f"communication step size {step_size!r}: must be > 0 and finite")
+        self._check_finite(self._inputs)
+        self._step(current_time, step_size)
+        self._output_cache = None
+        return True
+
+    def _check_finite(self, names: tuple[str, ...]) -> None:
+        for name in names:
+            value = getattr(self, name)
+            if not math.isfinite(value):
+                raise ValueError(f"{self.modelName}: variable {name} = {value!r} is not finite")
+
+    # Whole-state save/restore: registered inputs/parameters plus the internal state. The
+    # copies keep a saved state independent of the running instance.
+    def _get_fmu_state(self) -> dict[str, Any]:
+        return copy.deepcopy(
+            {
+                "variables": {n: getattr(self, n) for n in self._inputs + self._parameters},
+                "initialized": self._initialized,
+                "internal": self._internal_state(),
+            }
+        )
+
+    def _set_fmu_state(self, state: dict[str, Any]) -> None:
+        state = copy.deepcopy(state)
+        for name, value in state["variables"].items():
+            object.__setattr__(self, name, value)
+        self._initialized = state["initialized"]
+        self._restore_internal_state(state["internal"])
+        self._output_cache = None
+
+
+def port_table_markdown(ports: tuple[Port, ...]) -> str:
+    """The port table as Markdown (used to check the component readmes)."""
+    rows = ["| name | causality | unit | start | description |", "|---|---|---|---|---|"]
+    for p in ports:
+        start = "" if p.causality == "output" else repr(p.start)
+        rows.append(f"| `{p.name}` | {p.causality} | {p.unit} | {start} | {p.description} |")
+    return "\n".join(rows)

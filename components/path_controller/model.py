@@ -1,0 +1,94 @@
+"""Path-error controller of the paper's section III.2 (pure functions).
+
+Errors in the frame of the reference path, eq. (4)::
+
+    [e_x, e_y]^T = Rot(-theta_r) [x - x_r, y - y_r]^T,   e_theta = theta - theta_r
+
+For a straight reference line through (x_r, y_r) with heading theta_r, the reference point is
+the projection of R on the line, so e_x is the along-track offset from the line's origin
+point and e_y the signed cross-track error (positive to the left of the direction of travel).
+
+Error dynamics, eqs. (5)-(6) with the curvature k_r = 0 of a straight line::
+
+    e_y' = v sin(e_theta),   e_theta' = v tan(alpha) / l   =>   e_y'' ~ (v^2 / l) alpha
+
+Reference dynamics, eq. (12): e_y''' + kp e_y'' + k1 e_y' + k0 e_y = 0 (stable iff kp k1 > k0),
+and the control law, eq. (13) with the wheelbase l restored::
+
+    alpha_ref = l / (kp v^2) (-k1 e_y' - k0 e_y)
+
+The paper's example is a triple pole at -k: kp = 3k, k1 = 3k^2, k0 = k^3. The law divides by
+v^2, so the speed used in it is bounded below by ``v_min`` (guard near standstill), and the
+command is clipped to +-``alpha_max``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class PathGains:
+    """Gains of eq. (12): kp [1/s], k1 [1/s^2], k0 [1/s^3]."""
+
+    kp: float
+    k1: float
+    k0: float
+
+    @classmethod
+    def triple_pole(cls, k: float) -> PathGains:
+        """The paper's choice: all three poles of eq. (12) at -k [1/s]."""
+        return cls(kp=3.0 * k, k1=3.0 * k * k, k0=k**3)
+
+    def is_stable(self) -> bool:
+        """Routh-Hurwitz for the cubic of eq. (12)."""
+        return self.kp > 0.0 and self.k1 > 0.0 and self.k0 > 0.0 and self.kp * self.k1 > self.k0
+
+
+def wrap_angle(angle: float) -> float:
+    """Wrap to [-pi, pi)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def line_errors(
+    x: float, y: float, theta: float, line_x: float, line_y: float, line_heading: float
+) -> tuple[float, float, float]:
+    """Eq. (4) for a straight line: (e_x [m], e_y [m], e_theta [rad], wrapped)."""
+    c, s = math.cos(line_heading), math.sin(line_heading)
+    dx, dy = x - line_x, y - line_y
+    return c * dx + s * dy, -s * dx + c * dy, wrap_angle(theta - line_heading)
+
+
+def cross_track_rate(v: float, e_theta: float) -> float:
+    """e_y' = v sin(e_theta) [m/s] (eq. (5) before linearisation)."""
+    return v * math.sin(e_theta)
+
+
+def steering_command(
+    e_y: float,
+    e_y_dot: float,
+    v: float,
+    gains: PathGains,
+    wheelbase: float,
+    v_min: float,
+    alpha_max: float,
+) -> float:
+    """Eq. (13) with the wheelbase restored, guarded near standstill and clipped [rad]."""
+    v_eff = max(abs(v), v_min)
+    alpha_ref = wheelbase / (gains.kp * v_eff * v_eff) * (-gains.k1 * e_y_dot - gains.k0 * e_y)
+    return max(-alpha_max, min(alpha_max, alpha_ref))
+
+
+def triple_pole_solution(
+    t: float, k: float, e_y0: float, e_y_dot0: float, e_y_ddot0: float = 0.0
+) -> float:
+    """Analytic solution of eq. (12) with a triple pole at -k [m].
+
+    e_y(t) = (c0 + c1 t + c2 t^2) exp(-k t), c0 = e_y0, c1 = e_y'0 + k c0,
+    c2 = (e_y''0 + 2 k e_y'0 + k^2 c0) / 2.
+    """
+    c0 = e_y0
+    c1 = e_y_dot0 + k * c0
+    c2 = 0.5 * (e_y_ddot0 + 2.0 * k * e_y_dot0 + k * k * c0)
+    return (c0 + c1 * t + c2 * t * t) * math.exp(-k * t)

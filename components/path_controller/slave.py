@@ -1,0 +1,125 @@
+"""FMU slave class of the path-error controller: maps FMI variables to ``model.py``."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ..fmi_support import ComponentSlave, Port
+from . import model
+
+_POSE = ("x", "y", "theta")
+PORTS: tuple[Port, ...] = (
+    Port("x", "input", "m", "x position of the guide point R"),
+    Port("y", "input", "m", "y position of the guide point R"),
+    Port("theta", "input", "rad", "heading of the vehicle"),
+    Port("v", "input", "m/s", "measured speed of R"),
+    Port(
+        "alpha_ref",
+        "output",
+        "rad",
+        "steering command, eq. (13), guarded near standstill and clipped at alpha_max",
+        depends_on=("x", "y", "theta", "v"),
+    ),
+    Port("v_ref", "output", "m/s", "speed command (v_cruise)"),
+    Port("e_x", "output", "m", "along-track error of eq. (4)", depends_on=_POSE),
+    Port("e_y", "output", "m", "cross-track error of eq. (4), positive left", depends_on=_POSE),
+    Port(
+        "e_theta",
+        "output",
+        "rad",
+        "heading error of eq. (4), wrapped to [-pi, pi)",
+        depends_on=("theta",),
+    ),
+    Port(
+        "e_y_dot",
+        "output",
+        "m/s",
+        "cross-track error rate v sin(e_theta) used in eq. (13)",
+        depends_on=("theta", "v"),
+    ),
+    Port("k", "parameter", "1/s", "triple pole of eq. (12) at -k (gain_mode 0)", 1.0, min=0.0),
+    Port("l", "parameter", "m", "wheelbase l used in eq. (13)", 0.16, min=0.0),
+    Port("v_cruise", "parameter", "m/s", "commanded speed v_ref", 0.167),
+    Port("line_x", "parameter", "m", "x of a point on the reference line", 0.0),
+    Port("line_y", "parameter", "m", "y of a point on the reference line", 0.0),
+    Port("line_heading", "parameter", "rad", "heading theta_r of the reference line", 0.0),
+    Port(
+        "gain_mode",
+        "parameter",
+        "",
+        "0 = kp, k1, k0 from the triple pole k; 1 = kp, k1, k0 as given",
+        0,
+        min=0,
+        max=1,
+        integer=True,
+    ),
+    Port("kp", "parameter", "1/s", "kp of eq. (12) (gain_mode 1; equals the steering kp)", 3.0),
+    Port("k1", "parameter", "1/s2", "k1 of eq. (12) (gain_mode 1)", 3.0),
+    Port("k0", "parameter", "1/s3", "k0 of eq. (12) (gain_mode 1)", 1.0),
+    Port("v_min", "parameter", "m/s", "speed floor in eq. (13) (standstill guard)", 0.05, min=0.0),
+    Port("alpha_max", "parameter", "rad", "steering command limit", 0.5, min=0.0, max=1.4),
+)
+
+
+class PathController(ComponentSlave):
+    """Path-error control of eqs. (4)-(13) for a straight reference line."""
+
+    PORTS = PORTS
+    MODEL_DESCRIPTION = (
+        "Petrov (IECON'91) path-error controller: errors of eq. (4) to a straight line, "
+        "steering law (13) with reference dynamics (12)"
+    )
+    DEFAULT_STOP_TIME = 20.0
+    DEFAULT_STEP = 1e-2
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self._setup()
+
+    def _setup(self) -> None:
+        for name in ("l", "v_min", "alpha_max"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(
+                    f"PathController: parameter {name} = {getattr(self, name)!r}: must be > 0"
+                )
+        if self.gain_mode == 0:
+            if not self.k > 0.0:
+                raise ValueError(f"PathController: parameter k = {self.k!r}: must be > 0")
+            self._gains = model.PathGains.triple_pole(self.k)
+        elif self.gain_mode == 1:
+            self._gains = model.PathGains(self.kp, self.k1, self.k0)
+            if not self._gains.is_stable():
+                raise ValueError(
+                    f"PathController: parameters kp = {self.kp!r}, k1 = {self.k1!r}, k0 = "
+                    f"{self.k0!r}: eq. (12) needs kp, k1, k0 > 0 and kp k1 > k0"
+                )
+        else:
+            raise ValueError(
+                f"PathController: parameter gain_mode = {self.gain_mode!r}: must be 0 or 1"
+            )
+
+    def _compute_outputs(self) -> dict[str, float]:
+        e_x, e_y, e_theta = model.line_errors(
+            self.x, self.y, self.theta, self.line_x, self.line_y, self.line_heading
+        )
+        e_y_dot = model.cross_track_rate(self.v, e_theta)
+        alpha_ref = model.steering_command(
+            e_y, e_y_dot, self.v, self._gains, self.l, self.v_min, self.alpha_max
+        )
+        return {
+            "alpha_ref": alpha_ref,
+            "v_ref": self.v_cruise,
+            "e_x": e_x,
+            "e_y": e_y,
+            "e_theta": e_theta,
+            "e_y_dot": e_y_dot,
+        }
+
+    def _step(self, current_time: float, step_size: float) -> None:
+        pass  # a straight line needs no memory: the law is static
+
+    def _internal_state(self) -> dict[str, Any]:
+        return {}
+
+    def _restore_internal_state(self, state: dict[str, Any]) -> None:
+        self._setup()

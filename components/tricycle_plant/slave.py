@@ -1,0 +1,141 @@
+"""FMU slave class of the tricycle plant: maps FMI variables to ``model.py``."""
+
+from __future__ import annotations
+
+from dataclasses import fields
+from typing import Any
+
+from ..fmi_support import ComponentSlave, Port
+from . import model
+
+_PARAMETER_DOCS: dict[str, tuple[str, str, float | None, float | None]] = {
+    # name: (unit, description, min, max)
+    "wheelbase": ("m", "wheelbase l: guide point R to the steering axis", 0.0, None),
+    "wheel_radius": ("m", "wheel radius r (all wheels)", 0.0, None),
+    "rear_half_track": ("m", "lateral distance from R to each rear wheel", 0.0, None),
+    "com_offset": ("m", "platform centre of mass ahead of R", 0.0, None),
+    "mass_platform": ("kg", "platform mass incl. rear wheels", 0.0, None),
+    "inertia_platform": ("kg.m2", "platform yaw inertia about its centre of mass", 0.0, None),
+    "mass_front": ("kg", "front steering-and-drive mechanism mass", 0.0, None),
+    "inertia_front": ("kg.m2", "front mechanism yaw inertia about the steering axis", 0.0, None),
+    "inertia_wheel_front": ("kg.m2", "front wheel spin inertia", 0.0, None),
+    "inertia_wheel_rear": ("kg.m2", "spin inertia of each rear wheel", 0.0, None),
+    "gear_drive": ("1", "drive gear ratio n_d (motor turns per wheel turn)", 0.0, None),
+    "resistance_drive": ("Ohm", "drive motor armature resistance", 0.0, None),
+    "inductance_drive": ("H", "drive motor armature inductance", 0.0, None),
+    "torque_constant_drive": ("N.m/A", "drive motor torque = back-EMF constant", 0.0, None),
+    "inertia_rotor_drive": ("kg.m2", "drive motor rotor inertia", 0.0, None),
+    "viscous_drive": ("N.m.s/rad", "viscous friction at the drive motor shaft", 0.0, None),
+    "coulomb_drive": ("N.m", "Coulomb friction at the drive motor shaft", 0.0, None),
+    "gear_steer": ("1", "steering gear ratio n_s (alpha_dot = omega_steer / n_s)", 0.0, None),
+    "resistance_steer": ("Ohm", "steering motor armature resistance", 0.0, None),
+    "inductance_steer": ("H", "steering motor armature inductance", 0.0, None),
+    "torque_constant_steer": ("N.m/A", "steering motor torque = back-EMF constant", 0.0, None),
+    "inertia_rotor_steer": ("kg.m2", "steering motor rotor inertia", 0.0, None),
+    "viscous_steer": ("N.m.s/rad", "viscous friction at the steering motor shaft", 0.0, None),
+    "coulomb_steer": ("N.m", "Coulomb friction at the steering motor shaft", 0.0, None),
+    "rolling_resistance": ("1", "rolling-resistance coefficient of every wheel", 0.0, None),
+    "voltage_limit": ("V", "armature voltages are saturated at +-this", 0.0, None),
+    "steer_limit": ("rad", "steering end stops at +-this", 0.0, 1.4),
+    "stop_stiffness": ("N.m/rad", "end-stop spring stiffness", 0.0, None),
+    "stop_damping": ("N.m.s/rad", "end-stop damping (in contact only)", 0.0, None),
+    "friction_smoothing": ("rad/s", "tanh ramp width replacing sign() at the shafts", 0.0, None),
+    "rolling_smoothing": (
+        "m/s",
+        "tanh ramp width replacing sign() in rolling resistance",
+        0.0,
+        None,
+    ),
+}
+
+_DEFAULTS = model.PlantParameters()
+
+PORTS: tuple[Port, ...] = (
+    Port("u_drive", "input", "V", "drive motor armature voltage (saturated at voltage_limit)"),
+    Port("u_steer", "input", "V", "steering motor armature voltage (saturated at voltage_limit)"),
+    Port("x", "output", "m", "x position of the guide point R (rear-axle mid-point)"),
+    Port("y", "output", "m", "y position of the guide point R"),
+    Port("theta", "output", "rad", "heading of the platform"),
+    Port("alpha", "output", "rad", "front-wheel steering angle"),
+    Port("v", "output", "m/s", "speed of R along the heading"),
+    Port("alpha_dot", "output", "rad/s", "steering rate"),
+    Port("yaw_rate", "output", "rad/s", "platform yaw rate theta' = v tan(alpha)/l"),
+    Port("omega_drive", "output", "rad/s", "drive motor shaft speed"),
+    Port("omega_steer", "output", "rad/s", "steering motor shaft speed"),
+    Port("i_drive", "output", "A", "drive motor armature current"),
+    Port("i_steer", "output", "A", "steering motor armature current"),
+    Port("beta_1", "output", "rad", "rotation angle of the left rear wheel"),
+    Port("beta_2", "output", "rad", "rotation angle of the right rear wheel"),
+    Port("beta_3", "output", "rad", "rotation angle of the front wheel"),
+    Port("x0", "parameter", "m", "initial x of R"),
+    Port("y0", "parameter", "m", "initial y of R"),
+    Port("theta0", "parameter", "rad", "initial heading"),
+    Port("alpha0", "parameter", "rad", "initial steering angle", min=-1.4, max=1.4),
+    Port("v0", "parameter", "m/s", "initial speed of R"),
+    *(
+        Port(
+            f.name,
+            "parameter",
+            _PARAMETER_DOCS[f.name][0],
+            _PARAMETER_DOCS[f.name][1],
+            start=getattr(_DEFAULTS, f.name),
+            min=_PARAMETER_DOCS[f.name][2],
+            max=_PARAMETER_DOCS[f.name][3],
+        )
+        for f in fields(model.PlantParameters)
+    ),
+)
+
+
+class TricyclePlant(ComponentSlave):
+    """Nonholonomic tricycle with drive and steering DC motors; armature voltages in."""
+
+    PORTS = PORTS
+    MODEL_DESCRIPTION = (
+        "Petrov (IECON'91) tricycle mobile robot: Kane/Boltzmann-Hamel dynamics in (v, "
+        "alpha_dot) with two DC motors, friction, rolling resistance and steering end stops"
+    )
+    DEFAULT_STOP_TIME = 2.0
+    DEFAULT_STEP = 1e-3
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self._setup()
+
+    def _params(self) -> model.PlantParameters:
+        return model.PlantParameters(
+            **{f.name: float(getattr(self, f.name)) for f in fields(model.PlantParameters)}
+        )
+
+    def _setup(self) -> None:
+        params = self._params()
+        try:
+            params.check()
+        except ValueError as err:
+            raise ValueError(f"TricyclePlant: parameter {err}") from None
+        if abs(self.alpha0) >= 1.4:
+            raise ValueError(f"TricyclePlant: parameter alpha0 = {self.alpha0!r}: |alpha0| < 1.4")
+        self._p = params
+        self._c = model.derived_constants(params)
+        self._h_sub = model.max_stable_substep(params, self._c)
+        self._state = model.initial_state(
+            params, self.x0, self.y0, self.theta0, self.alpha0, self.v0
+        )
+
+    def _compute_outputs(self) -> dict[str, float]:
+        return model.outputs(self._state, self._p)
+
+    def _step(self, current_time: float, step_size: float) -> None:
+        self._state = model.advance(
+            self._state, self.u_drive, self.u_steer, step_size, self._p, self._c, self._h_sub
+        )
+
+    def _internal_state(self) -> dict[str, Any]:
+        return {"state": list(self._state)}
+
+    def _restore_internal_state(self, state: dict[str, Any]) -> None:
+        # parameters were restored first, so the derived constants follow them
+        self._p = self._params()
+        self._c = model.derived_constants(self._p)
+        self._h_sub = model.max_stable_substep(self._p, self._c)
+        self._state = [float(s) for s in state["state"]]

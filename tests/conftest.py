@@ -1,0 +1,180 @@
+"""Shared fixtures of the test suite."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+# --- built FMUs -------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="session")
+def built_fmus() -> dict[str, Path]:
+    """The three component FMUs, (re)built if their sources changed: model name -> path."""
+    from wmr_cosim import build
+
+    reports = build.build(log=None)
+    return {r.model_name: Path(r.path) for r in reports}
+
+
+# --- closed loop of the three slave classes in plain Python ------------------------------
+
+PLANT_OUTPUTS = (
+    "x",
+    "y",
+    "theta",
+    "alpha",
+    "v",
+    "alpha_dot",
+    "yaw_rate",
+    "omega_drive",
+    "omega_steer",
+    "i_drive",
+    "i_steer",
+    "beta_1",
+    "beta_2",
+    "beta_3",
+)
+MOTOR_OUTPUTS = (
+    "u_drive",
+    "u_steer",
+    "omega_steer_model",
+    "omega_drive_model",
+    "alpha_model",
+    "omega_steer_target",
+    "omega_drive_target",
+)
+PATH_OUTPUTS = ("alpha_ref", "v_ref", "e_x", "e_y", "e_theta", "e_y_dot")
+
+
+def _set(slave: Any, name: str, value: float) -> None:
+    """What fmi2SetReal does on a ComponentSlave: set the value, drop the output cache."""
+    setattr(slave, name, value)
+    slave._output_cache = None
+
+
+def run_slave_loop(
+    duration: float,
+    h: float = 1e-3,
+    plant: dict[str, float] | None = None,
+    motor: dict[str, float] | None = None,
+    path: dict[str, float] | None = None,
+    commands: Callable[[float], dict[str, float]] | None = None,
+    with_path: bool = True,
+) -> dict[str, np.ndarray]:
+    """Step TricyclePlant, MotorControl (and PathController) as plain Python objects.
+
+    Order at each communication point t_k = k h (the order of the declared direct
+    feedthrough; the plant has none): read the plant's outputs; set the path controller's
+    inputs and read alpha_ref, v_ref; set the motor control's inputs (``commands(t_k)``
+    overrides any of them, e.g. ``omega_steer_ref`` or ``alpha_ref`` without a path
+    controller) and read the voltages; set the plant's voltages; ``do_step(t_k, h)`` on all.
+
+    ``plant``/``motor``/``path`` are parameter values set before initialization. Returns the
+    outputs of all slaves (and the motor inputs, prefixed ``in_``) at t_0 .. t_N as arrays,
+    with the values seen at t_k (after get-after-set, before the step from t_k).
+    """
+    from wmr_components.motor_control.slave import MotorControl
+    from wmr_components.path_controller.slave import PathController
+    from wmr_components.tricycle_plant.slave import TricyclePlant
+
+    slaves = {"plant": TricyclePlant(instance_name="plant"), "motor": MotorControl(instance_name="motor")}
+    if with_path:
+        slaves["path"] = PathController(instance_name="path")
+    for key, values in (("plant", plant), ("motor", motor), ("path", path)):
+        for name, value in (values or {}).items():
+            setattr(slaves[key], name, value)
+    for slave in slaves.values():
+        slave.exit_initialization_mode()
+    p, m = slaves["plant"], slaves["motor"]
+    pc = slaves.get("path")
+
+    n_steps = int(round(duration / h))
+    names = list(PLANT_OUTPUTS) + list(MOTOR_OUTPUTS)
+    names += [f"in_{n}" for n in ("alpha_ref", "v_ref", "omega_steer_ref")]
+    if pc is not None:
+        names += list(PATH_OUTPUTS)
+    rec = {n: np.empty(n_steps + 1) for n in names}
+    rec["t"] = np.arange(n_steps + 1) * h
+    for k in range(n_steps + 1):
+        t = k * h
+        plant_out = {n: p._output(n) for n in PLANT_OUTPUTS}
+        motor_in = {
+            "alpha": plant_out["alpha"],
+            "omega_steer": plant_out["omega_steer"],
+            "omega_drive": plant_out["omega_drive"],
+        }
+        if pc is not None:
+            for n in ("x", "y", "theta", "v"):
+                _set(pc, n, plant_out[n])
+            path_out = {n: pc._output(n) for n in PATH_OUTPUTS}
+            motor_in["alpha_ref"] = path_out["alpha_ref"]
+            motor_in["v_ref"] = path_out["v_ref"]
+            for n, value in path_out.items():
+                rec[n][k] = value
+        if commands is not None:
+            motor_in.update(commands(t))
+        for n, value in motor_in.items():
+            _set(m, n, value)
+        motor_out = {n: m._output(n) for n in MOTOR_OUTPUTS}
+        _set(p, "u_drive", motor_out["u_drive"])
+        _set(p, "u_steer", motor_out["u_steer"])
+        for n, value in (*plant_out.items(), *motor_out.items()):
+            rec[n][k] = value
+        for n in ("alpha_ref", "v_ref", "omega_steer_ref"):
+            rec[f"in_{n}"][k] = getattr(m, n)
+        if k == n_steps:
+            break
+        for slave in slaves.values():
+            slave.do_step(t, h)
+    return rec
+
+
+@pytest.fixture(scope="session")
+def slave_loop() -> Callable[..., dict[str, np.ndarray]]:
+    """``run_slave_loop`` (see there): the closed loop of the slave classes in plain Python."""
+    return run_slave_loop
+
+
+# --- small pythonfmu FMUs for the master's tests (tests/fmu_sources) ---------------------
+
+HELPER_FMU_SOURCES = Path(__file__).parent / "fmu_sources"
+# Extra modules bundled with a test FMU (script stem -> files in fmu_sources).
+HELPER_FMU_PROJECT_FILES = {"tst_reexport": ["tstimpl_reexport.py"]}
+
+
+@pytest.fixture(scope="session")
+def helper_fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """The test FMUs of tests/fmu_sources built once per session: script stem -> .fmu path.
+
+    Built in a child process: pythonfmu's builder imports each script and leaves its folder on
+    sys.path, and a module imported here under the same name as an FMU's would shadow it.
+    """
+    import json
+    import subprocess
+    import sys
+
+    dest = tmp_path_factory.mktemp("helper_fmus")
+    jobs = []
+    for script in sorted(HELPER_FMU_SOURCES.glob("tst_*.py")):
+        extra = [str(HELPER_FMU_SOURCES / f) for f in HELPER_FMU_PROJECT_FILES.get(script.stem, [])]
+        jobs.append([str(script), extra])
+    code = (
+        "import json, sys\n"
+        "from pythonfmu.builder import FmuBuilder\n"
+        "for script, extra in json.loads(sys.argv[2]):\n"
+        "    print(FmuBuilder.build_FMU(script, dest=sys.argv[1], project_files=extra))\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code, str(dest), json.dumps(jobs)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    paths = [Path(line) for line in done.stdout.split()]
+    return {Path(script).stem: path for (script, _), path in zip(jobs, paths, strict=True)}

@@ -1,0 +1,50 @@
+"""The build: FMUs carry a source stamp and are rebuilt only when their sources change."""
+
+from __future__ import annotations
+
+import zipfile
+from xml.etree import ElementTree as ET
+
+from wmr_cosim import build
+
+
+def test_build_is_incremental(tmp_path):
+    first = build.build(["PathController"], dest=tmp_path, log=None)
+    assert [r.rebuilt for r in first] == [True]
+    second = build.build(["PathController"], dest=tmp_path, log=None)
+    assert [r.rebuilt for r in second] == [False]
+    assert not build.is_stale("PathController", tmp_path)
+
+
+def test_changed_stamp_means_stale(tmp_path):
+    build.build(["PathController"], dest=tmp_path, log=None)
+    path = build.fmu_path("PathController", tmp_path)
+    with zipfile.ZipFile(path) as zf:
+        entries = {i.filename: zf.read(i) for i in zf.infolist()}
+    entries[build.BUILD_INFO] = b'{"source_hash": "something else"}'
+    with zipfile.ZipFile(path, "w") as zf:
+        for name, data in entries.items():
+            zf.writestr(name, data)
+    assert build.is_stale("PathController", tmp_path)
+    assert build.build(["PathController"], dest=tmp_path, log=None)[0].rebuilt
+
+
+def test_model_description_carries_units_and_dependencies(built_fmus):
+    from wmr_components.motor_control.slave import PORTS
+
+    with zipfile.ZipFile(built_fmus["MotorControl"]) as zf:
+        root = ET.fromstring(zf.read("modelDescription.xml"))
+    names = [sv.get("name") for sv in root.iter("ScalarVariable")]
+    units = {u.get("name") for u in root.iter("Unit")}
+    for sv in root.iter("ScalarVariable"):
+        real = sv.find("Real")
+        if real is not None and real.get("unit"):
+            assert real.get("unit") in units
+    outputs = {
+        names[int(u.get("index")) - 1]: u.get("dependencies")
+        for u in root.find("ModelStructure/Outputs")
+    }
+    for port in PORTS:
+        if port.causality == "output":
+            declared = {names[int(i) - 1] for i in outputs[port.name].split()}
+            assert declared == set(port.depends_on), port.name

@@ -1,0 +1,123 @@
+"""Results, their CSV form and the incremental writer (wmr_cosim.results)."""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from wmr_cosim.errors import ScenarioError, WmrCosimError
+from wmr_cosim.results import Recorder, Result, RowWriter, partial_path
+
+
+def make(n: int = 3) -> Result:
+    return Result.from_columns(
+        {"time": np.arange(n) * 0.1, "a.x": np.arange(n) ** 2, "b.y[1,2]": -np.arange(n)}
+    )
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    hnp.arrays(
+        np.float64, st.tuples(st.integers(0, 20), st.just(3)), elements=st.floats(allow_nan=True)
+    )
+)
+def test_csv_round_trip_is_exact(tmp_path_factory, values):
+    path = tmp_path_factory.mktemp("csv") / "r.csv"
+    data = np.empty(len(values), dtype=[("time", "f8"), ("p.v", "f8"), ("q.w", "f8")])
+    data.view(np.float64).reshape(len(values), 3)[:] = values
+    Result(data).to_csv(path)
+    back = Result.from_csv(path)
+    assert back.variables == ["p.v", "q.w"]
+    got, want = back.data.view(np.float64), data.view(np.float64)
+    nan = np.isnan(want)
+    np.testing.assert_array_equal(np.isnan(got), nan)
+    # Bit for bit (so -0.0 stays -0.0); NaN only as NaN, its sign and payload are not kept.
+    np.testing.assert_array_equal(got[~nan].view(np.int64), want[~nan].view(np.int64))
+
+
+def test_csv_header_and_names_with_commas(tmp_path):
+    result = make()
+    path = result.to_csv(tmp_path / "r.csv")
+    lines = path.read_text().splitlines()
+    assert lines[0] == 'time,a.x,"b.y[1,2]"'
+    assert lines[2] == "0.1,1.0,-1.0"
+    back = Result.from_csv(path)
+    assert back.variables == ["a.x", "b.y[1,2]"]
+    np.testing.assert_array_equal(back["b.y[1,2]"], [0.0, -1.0, -2.0])
+
+
+def test_result_access():
+    result = make(4)
+    assert len(result) == 4 and "a.x" in result and "time" in result and "z" not in result
+    assert result.names == ["time", "a.x", "b.y[1,2]"]
+    assert result.variables == ["a.x", "b.y[1,2]"]
+    np.testing.assert_array_equal(result.time, result["time"])
+    with pytest.raises(KeyError, match="no recorded variable 'z'; recorded: a.x"):
+        result["z"]
+    with pytest.raises(ValueError, match="first field is 'time'"):
+        Result(np.zeros(2, dtype=[("a", "f8")]))
+    assert "4 rows" in repr(result)
+
+
+def test_from_csv_errors(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,a\n0,1\n")
+    with pytest.raises(ScenarioError, match="must start with 'time'"):
+        Result.from_csv(bad)
+    bad.write_text("time,a\n0,1,2\n")
+    with pytest.raises(ScenarioError, match="line 2: 3 values for 2 columns"):
+        Result.from_csv(bad)
+    with pytest.raises(ScenarioError, match="cannot read"):
+        Result.from_csv(tmp_path / "missing.csv")
+
+
+def test_to_pandas_without_pandas_is_a_clear_error(monkeypatch):
+    monkeypatch.setitem(sys.modules, "pandas", None)  # makes "import pandas" fail
+    with pytest.raises(WmrCosimError, match="needs pandas"):
+        make().to_pandas()
+
+
+def test_to_pandas_with_pandas():
+    pd = pytest.importorskip("pandas")
+    frame = make().to_pandas()
+    assert isinstance(frame, pd.DataFrame) and list(frame.columns) == ["a.x", "b.y[1,2]"]
+
+
+def test_row_writer_writes_partial_then_renames(tmp_path):
+    path = tmp_path / "sub" / "out.csv"
+    writer = RowWriter(path, ["a.x"])
+    writer.write(np.array([[0.0, 1.0], [0.5, 2.0]]))
+    writer.flush()
+    # While running, rows are on disk in FILE.partial and FILE does not exist yet.
+    assert partial_path(path).read_text() == "time,a.x\n0.0,1.0\n0.5,2.0\n"
+    assert not path.exists()
+    writer.write(np.array([[1.0, 3.0]]))
+    assert writer.close() == path
+    assert path.read_text() == "time,a.x\n0.0,1.0\n0.5,2.0\n1.0,3.0\n"
+    assert not partial_path(path).exists()
+    assert writer.rows_written == 3
+
+
+def test_row_writer_discard_keeps_the_old_file(tmp_path):
+    path = tmp_path / "out.csv"
+    path.write_text("old")
+    writer = RowWriter(path, ["a.x"])
+    writer.discard()
+    assert path.read_text() == "old" and not partial_path(path).exists()
+
+
+def test_recorder_result_is_truncated_copy_until_full():
+    recorder = Recorder(["a.x"], 3)
+    recorder.rows[0] = [0.0, 1.0]
+    recorder.count = 1
+    partial = recorder.result()
+    assert len(partial) == 1 and partial.variables == ["a.x"]
+    recorder.rows[0, 1] = 5.0
+    assert partial["a.x"][0] == 1.0  # a copy, not a view of the buffer
+    recorder.count = 3
+    assert recorder.result().data is recorder.data

@@ -1,0 +1,229 @@
+"""The ``wmr-cosim`` command: build, run, info, validate.
+
+User errors (bad scenario, bad connection, failing FMU) print one clear message and exit
+with status 2 (1 for a failed build), without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import logging
+import sys
+import time
+from pathlib import Path
+
+from .errors import FMUError, WmrCosimError
+
+EXIT_USER_ERROR = 2
+
+# modules that define more subcommands through add_subcommand(subparsers)
+FEATURE_COMMANDS = (
+    "wmr_cosim.design",
+    "wmr_cosim.ssp",
+    "wmr_cosim.hostenv",
+)
+
+
+def default_scenario() -> Path:
+    """``scenarios/paper_fig4.toml`` of the source checkout (the main job)."""
+    from .build import COMPONENTS_DIR
+
+    return COMPONENTS_DIR.parent / "scenarios" / "paper_fig4.toml"
+
+
+def _cmd_build(args: argparse.Namespace) -> int:
+    from . import build
+
+    argv = list(args.names) + (["--force"] if args.force else [])
+    if args.dest:
+        argv += ["--dest", str(args.dest)]
+    return build.main(argv)
+
+
+def _print(args: argparse.Namespace, text: str) -> None:
+    if not args.quiet:
+        print(text)
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from . import robot
+    from .scenario import load_scenario, parse_override
+
+    scenario = load_scenario(args.scenario or default_scenario())
+    scenario = scenario.with_overrides(dict(parse_override(s) for s in args.set))
+    out_dir = Path(args.out or Path("results") / scenario.name)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    csv_path = out_dir / "results.csv"
+    started = time.perf_counter()
+    if args.monolithic:
+        from .monolithic import run_monolithic
+
+        result = run_monolithic(scenario)
+        result.to_csv(csv_path)
+        mode = "monolithic reference (scipy DOP853, rtol 1e-10)"
+    else:
+        sim = scenario.cosimulation(
+            output_csv=csv_path,
+            progress=not args.quiet,
+            fmu_logging=args.log_level,
+            algorithm=args.algorithm,
+        )
+        try:
+            with sim:
+                result = sim.run()
+        except FMUError as err:
+            print(f"wmr-cosim: error: {err}", file=sys.stderr)
+            print(f"wmr-cosim: results up to the failure are in {csv_path}", file=sys.stderr)
+            return EXIT_USER_ERROR
+        mode = f"co-simulation ({args.algorithm or scenario.algorithm})"
+    wall = time.perf_counter() - started
+    numbers = robot.summary(result, scenario)
+    numbers["wall_time_s"] = wall
+    numbers["real_time_factor"] = (scenario.stop_time - scenario.start_time) / wall
+    plots = [] if args.no_plot else robot.plot(result, scenario, out_dir)
+    (out_dir / "summary.json").write_text(json.dumps(numbers, indent=2) + "\n")
+    _print(
+        args, f"{scenario.name}: {mode}, {scenario.stop_time - scenario.start_time:g} s simulated"
+    )
+    for key, value in numbers.items():
+        _print(args, f"  {key:32s} {value: .6g}")
+    _print(args, f"  results: {csv_path}")
+    for p in plots:
+        _print(args, f"  plot:    {p}")
+    return 0
+
+
+def _cmd_info(args: argparse.Namespace) -> int:
+    from .scenario import load_scenario
+
+    scenario = load_scenario(args.scenario or default_scenario())
+    sim = scenario.cosimulation()
+    with sim:
+        sim.check()
+        order = sim.execution_order()
+    print(f"scenario {scenario.name}: {scenario.description}")
+    print(
+        f"  time {scenario.start_time:g} .. {scenario.stop_time:g} s, base step "
+        f"{scenario.base_step:g} s, algorithm {scenario.algorithm}"
+    )
+    print("  instances:")
+    for inst in scenario.instances.values():
+        step = inst.step_multiple * scenario.base_step
+        print(f"    {inst.name:10s} {inst.fmu:24s} step {step:g} s ({inst.step_multiple} x base)")
+        for key, value in inst.parameters.items():
+            print(f"      {key} = {value!r}")
+    print("  connections:")
+    for src, dst in scenario.connections:
+        print(f"    {src} -> {dst}")
+    for target, source in scenario.sources.items():
+        print(f"    {source!r} -> {target}")
+    print(f"  execution order ({scenario.algorithm}): {' -> '.join(order)}")
+    return 0
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from fmpy.validation import validate_fmu
+
+    from . import build
+
+    paths = [Path(p) for p in args.fmus]
+    if not paths:
+        build.build(log=None)
+        paths = [build.fmu_path(name) for name in build.COMPONENTS]
+    failed = 0
+    for path in paths:
+        if not path.is_file():
+            print(f"{path}: no such file", file=sys.stderr)
+            failed += 1
+            continue
+        problems = validate_fmu(str(path))
+        if problems:
+            failed += 1
+            print(f"{path}: {len(problems)} problem(s)")
+            for problem in problems:
+                print(f"  {problem}")
+        else:
+            print(f"{path}: no problems found")
+    return 1 if failed else 0
+
+
+def make_parser() -> argparse.ArgumentParser:
+    """The argument parser (exposed for docs and tests)."""
+    parser = argparse.ArgumentParser(
+        prog="wmr-cosim",
+        description="FMI co-simulation of Petrov's tricycle mobile robot (IECON'91)",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("build", help="build the component FMUs into fmus/ (only what changed)")
+    p.add_argument("names", nargs="*", help="components to build (default: all)")
+    p.add_argument("--dest", type=Path, help="output folder (default: fmus/)")
+    p.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    p.set_defaults(func=_cmd_build)
+
+    p = sub.add_parser("run", help="run a scenario (default: the paper's Fig. 4)")
+    p.add_argument("scenario", nargs="?", type=Path, help="scenario TOML file")
+    p.add_argument("--out", type=Path, help="output folder (default: results/<scenario name>)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="INSTANCE.VARIABLE=VALUE",
+        help="override a parameter or start value (repeatable)",
+    )
+    p.add_argument("--no-plot", action="store_true", help="do not draw plots")
+    p.add_argument(
+        "--monolithic",
+        action="store_true",
+        help="run the monolithic reference (no FMI, scipy at tight tolerance)",
+    )
+    p.add_argument(
+        "--algorithm", choices=["gauss-seidel", "jacobi"], help="override the scenario's"
+    )
+    p.add_argument(
+        "--log-level",
+        default="warning",
+        choices=["off", "error", "warning", "info", "debug"],
+        help="FMU log messages to show (default: warning)",
+    )
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("info", help="instances, connections, execution order, step sizes")
+    p.add_argument("scenario", nargs="?", type=Path, help="scenario TOML file")
+    p.set_defaults(func=_cmd_info)
+
+    p = sub.add_parser("validate", help="fmpy validate over the FMUs (default: ours)")
+    p.add_argument("fmus", nargs="*", help="FMU files (default: the project's, built if needed)")
+    p.set_defaults(func=_cmd_validate)
+
+    # subcommands that live with their feature module: add_subcommand(sub) registers them
+    for name in FEATURE_COMMANDS:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as err:
+            if err.name == name:  # feature not present in this checkout
+                continue
+            raise
+        module.add_subcommand(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the console script."""
+    args = make_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(name)s: %(levelname)s: %(message)s")
+    try:
+        return args.func(args)
+    except WmrCosimError as err:
+        print(f"wmr-cosim: error: {err}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    except KeyboardInterrupt:
+        print("wmr-cosim: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

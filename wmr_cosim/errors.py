@@ -1,0 +1,131 @@
+"""User-facing errors of wmr-cosim.
+
+Every error a user can cause (a bad scenario, a wrong connection, an FMU that fails) is a
+:class:`WmrCosimError`; the CLI prints its message and exits non-zero without a traceback, so
+each message has to say on its own what went wrong and where.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from wmr_cosim.results import Result
+
+__all__ = [
+    "AlgebraicLoopError",
+    "ConnectionSpecError",
+    "FMUError",
+    "FMULoadError",
+    "NonFiniteValueError",
+    "ScenarioError",
+    "WmrCosimError",
+]
+
+
+class WmrCosimError(Exception):
+    """Base of all user-facing errors.
+
+    ``result`` holds the results computed before a failed run stopped (``None`` when the
+    error happened before anything was computed).
+    """
+
+    result: Result | None = None
+
+    def append_detail(self, text: str) -> None:
+        """Add a sentence to the message (``str(err)``), e.g. where partial results went."""
+        self.args = (f"{self.args[0] if self.args else ''}; {text}",) + self.args[1:]
+
+
+class ScenarioError(WmrCosimError):
+    """A bad scenario file or field: the message names the file (if any) and the field."""
+
+    def __init__(self, message: str, *, file: str | Path | None = None, field: str | None = None):
+        self.file = Path(file) if file is not None else None
+        self.field = field
+        prefix = ""
+        if file is not None:
+            prefix += f"{file}: "
+        if field is not None:
+            prefix += f"{field}: "
+        super().__init__(prefix + message)
+
+
+class ConnectionSpecError(WmrCosimError):
+    """An invalid connection, source target or recorded variable.
+
+    Unknown instance or variable, wrong causality, type or unit mismatch, an input fed twice.
+    """
+
+
+class AlgebraicLoopError(ConnectionSpecError):
+    """Connections that close a loop through direct feedthrough only.
+
+    ``loop`` lists the ``instance.variable`` names on the cycle in order.
+    """
+
+    def __init__(self, message: str, loop: list[str] | None = None):
+        self.loop = list(loop or [])
+        super().__init__(message)
+
+
+class FMUError(WmrCosimError):
+    """An FMU returned discard, error or fatal (or the master refused to pass it a value).
+
+    Attributes name the instance, the simulation time, the FMI call, the status label and the
+    FMU's last log messages; the message contains all of them.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        instance: str,
+        time: float,
+        call: str,
+        status: str = "error",
+        log: list[str] | None = None,
+    ):
+        self.instance = instance
+        self.time = time
+        self.call = call
+        self.status = status
+        self.log = list(log or [])
+        super().__init__(message)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # Keyword-only constructor arguments need help to survive pickling (e.g. Dask workers).
+        return (
+            _rebuild_fmu_error,
+            (type(self), self.args[0], self.instance, self.time, self.call, self.status, self.log),
+        )
+
+
+class NonFiniteValueError(FMUError):
+    """A NaN or infinite value was about to be set as an FMU input (it is never passed on)."""
+
+
+def _rebuild_fmu_error(cls: type[FMUError], message: str, *fields: Any) -> FMUError:
+    instance, time, call, status, log = fields
+    return cls(message, instance=instance, time=time, call=call, status=status, log=log)
+
+
+class FMULoadError(WmrCosimError):
+    """A missing or unreadable FMU, or one that is not FMI 2.0 co-simulation.
+
+    The message starts with the path.
+    """
+
+    def __init__(self, message: str, *, path: str | Path):
+        self.path = Path(path)
+        super().__init__(f"{path}: {message}")
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (_rebuild_load_error, (self.args[0], self.path))
+
+
+def _rebuild_load_error(message: str, path: Path) -> FMULoadError:
+    err = FMULoadError("", path=path)
+    err.args = (message,)
+    return err

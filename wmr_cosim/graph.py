@@ -1,0 +1,156 @@
+"""Connection graph: direct feedthrough, algebraic loops and the Gauss-Seidel execution order.
+
+Direct feedthrough
+    Output ``o`` of an FMU depends directly on input ``i`` if ModelStructure/Outputs lists
+    ``o`` with ``i`` among its dependencies, or lists ``o`` without a ``dependencies``
+    attribute (the standard reads that as "depends on every input"; an output missing from
+    ModelStructure is treated the same way). An empty dependency list means no input
+    reaches ``o`` within a communication point.
+
+Algebraic loops
+    The variable graph has an edge ``A.o -> B.i`` for each connection and an edge
+    ``B.i -> B.o`` for each direct feedthrough inside an instance. A cycle in it is an
+    algebraic loop: every value on it is needed to compute itself at the same time point, so no
+    order of calls is right. :func:`find_algebraic_loop` returns such a cycle, and the master
+    refuses to run it (whatever the algorithm).
+
+Execution order (Gauss-Seidel)
+    For every connection ``A.o -> B.i`` (``A != B``) where ``B`` has direct feedthrough from
+    ``i`` to some output, ``A`` must step before ``B``, so that ``B`` sees ``A``'s new value.
+    Connections into inputs without direct feedthrough (e.g. into a plant that integrates)
+    impose nothing, so such instances run first. Among instances free to go, the one listed
+    first goes first. If these constraints form a cycle of instances without a variable-level
+    loop (possible when one instance has feedthrough on some ports only), the cycle is broken at
+    the instance listed first and a warning says which constraint was dropped.
+"""
+
+from __future__ import annotations
+
+import heapq
+import logging
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+__all__ = ["Edge", "execution_order", "find_algebraic_loop", "output_dependencies"]
+
+log = logging.getLogger(__name__)
+
+#: A connection as (source instance, source output, target instance, target input).
+Edge = tuple[str, str, str, str]
+#: Per instance: output name -> names of the inputs it depends on directly.
+Feedthrough = Mapping[str, Mapping[str, frozenset[str]]]
+
+
+def output_dependencies(model_description: Any) -> dict[str, frozenset[str]]:
+    """Map each output of an fmpy ModelDescription to the inputs it depends on directly."""
+    inputs = frozenset(v.name for v in model_description.modelVariables if v.causality == "input")
+    deps: dict[str, frozenset[str]] = {}
+    for unknown in model_description.outputs:
+        if unknown.dependencies is None:
+            deps[unknown.variable.name] = inputs
+        else:
+            # Dependencies may also name states or parameters; only inputs matter here.
+            deps[unknown.variable.name] = frozenset(
+                v.name for v in unknown.dependencies if v.causality == "input"
+            )
+    for v in model_description.modelVariables:
+        if v.causality == "output" and v.name not in deps:
+            deps[v.name] = inputs
+    return deps
+
+
+def _has_feedthrough(feedthrough: Feedthrough, instance: str, input_name: str) -> bool:
+    return any(input_name in ins for ins in feedthrough.get(instance, {}).values())
+
+
+def find_algebraic_loop(edges: Iterable[Edge], feedthrough: Feedthrough) -> list[str] | None:
+    """Return one algebraic loop as ``["a.y", "b.u", "b.y", "a.u"]`` or ``None`` if there is none.
+
+    The list starts at the smallest name on the cycle so the message is reproducible.
+    """
+    succ: dict[str, list[str]] = {}
+
+    def add(a: str, b: str) -> None:
+        succ.setdefault(a, []).append(b)
+        succ.setdefault(b, [])
+
+    for src_inst, src_var, dst_inst, dst_var in edges:
+        add(f"{src_inst}.{src_var}", f"{dst_inst}.{dst_var}")
+    for inst, outs in feedthrough.items():
+        for out, ins in outs.items():
+            for i in sorted(ins):
+                add(f"{inst}.{i}", f"{inst}.{out}")
+
+    # Iterative DFS with colours: grey nodes are on the current path, a grey successor closes
+    # a cycle. Iterative so a long chain cannot hit the recursion limit.
+    white, grey, black = 0, 1, 2
+    colour = dict.fromkeys(succ, white)
+    for root in sorted(succ):
+        if colour[root] != white:
+            continue
+        path = [root]
+        iters = [iter(sorted(succ[root]))]
+        colour[root] = grey
+        while path:
+            nxt = next(iters[-1], None)
+            if nxt is None:
+                colour[path.pop()] = black
+                iters.pop()
+            elif colour[nxt] == grey:
+                cycle = path[path.index(nxt) :]
+                start = cycle.index(min(cycle))
+                return cycle[start:] + cycle[:start]
+            elif colour[nxt] == white:
+                colour[nxt] = grey
+                path.append(nxt)
+                iters.append(iter(sorted(succ[nxt])))
+    return None
+
+
+def execution_order(
+    instances: Sequence[str], edges: Iterable[Edge], feedthrough: Feedthrough
+) -> list[str]:
+    """Order ``instances`` for Gauss-Seidel stepping (rule in the module docstring)."""
+    index = {name: k for k, name in enumerate(instances)}
+    succ: dict[str, set[str]] = {name: set() for name in instances}
+    reasons: dict[tuple[str, str], str] = {}
+    for src_inst, src_var, dst_inst, dst_var in edges:
+        if src_inst != dst_inst and _has_feedthrough(feedthrough, dst_inst, dst_var):
+            succ[src_inst].add(dst_inst)
+            reasons.setdefault(
+                (src_inst, dst_inst), f"{src_inst}.{src_var} -> {dst_inst}.{dst_var}"
+            )
+    indegree = dict.fromkeys(instances, 0)
+    for targets in succ.values():
+        for b in targets:
+            indegree[b] += 1
+
+    ready = [index[name] for name in instances if indegree[name] == 0]
+    heapq.heapify(ready)
+    order: list[str] = []
+    placed: set[str] = set()
+    while len(order) < len(instances):
+        if not ready:
+            # A cycle of instance constraints without an algebraic loop: break it at the
+            # instance listed first, and say which constraints it overrides.
+            name = min((n for n in instances if n not in placed), key=index.__getitem__)
+            dropped = [reasons[(a, name)] for a in instances if a not in placed and name in succ[a]]
+            log.warning(
+                "no Gauss-Seidel order satisfies every feedthrough connection; %s steps before "
+                "the source of %s and sees its previous value",
+                name,
+                ", ".join(dropped),
+            )
+            indegree[name] = 0
+            heapq.heappush(ready, index[name])
+        k = heapq.heappop(ready)
+        name = instances[k]
+        if name in placed:
+            continue
+        order.append(name)
+        placed.add(name)
+        for b in succ[name]:
+            indegree[b] -= 1
+            if indegree[b] == 0 and b not in placed:
+                heapq.heappush(ready, index[b])
+    return order

@@ -1,0 +1,364 @@
+"""Scenario files (TOML): which FMUs, how connected, how driven, how long, what to record.
+
+The format is documented field by field in ``docs/scenarios.md``. Loading checks every
+field (unknown fields, wrong types, impossible values) and raises :class:`ScenarioError`
+naming the file and the field; nothing is half-loaded.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from .errors import ScenarioError
+from .sources import Source, source_from_dict
+
+# FMU names that mean "our component" rather than a path
+COMPONENT_NAMES = ("TricyclePlant", "MotorControl", "PathController")
+
+_SCENARIO_KEYS = {
+    "name": str,
+    "description": str,
+    "start_time": float,
+    "stop_time": float,
+    "base_step": float,
+    "algorithm": str,
+    "record_interval": float,
+}
+_INSTANCE_KEYS = {"fmu": str, "step_multiple": int, "parameters": dict}
+_TOP_KEYS = {"scenario", "instances", "connections", "sources", "record", "plots"}
+_RECORD_KEYS = {"variables": list}
+_PLOT_KINDS = ("trajectory", "cross_track", "steering", "velocity_loop", "speed")
+ALGORITHMS = ("gauss-seidel", "jacobi")
+
+
+@dataclass
+class InstanceConfig:
+    """One instance of a scenario: its FMU (component name or path) and settings."""
+
+    name: str
+    fmu: str
+    step_multiple: int = 1
+    parameters: dict[str, float | int | bool | str] = field(default_factory=dict)
+
+    @property
+    def component(self) -> str | None:
+        """Our component name if the FMU is one of ours, else None."""
+        return self.fmu if self.fmu in COMPONENT_NAMES else None
+
+
+@dataclass
+class Scenario:
+    """A loaded and checked scenario file."""
+
+    path: Path | None
+    name: str
+    description: str
+    instances: dict[str, InstanceConfig]
+    connections: list[tuple[str, str]]
+    sources: dict[str, Source]
+    start_time: float = 0.0
+    stop_time: float = 1.0
+    base_step: float = 1e-3
+    algorithm: str = "gauss-seidel"
+    record_interval: float | None = None
+    record: list[str] | None = None
+    plots: list[str] = field(default_factory=list)
+
+    def with_overrides(self, overrides: dict[str, Any]) -> Scenario:
+        """A copy with ``instance.variable`` parameter/start values changed.
+
+        Unknown instances raise ScenarioError here; unknown variables are rejected when the
+        FMU's model description is read (``CoSimulation.check``).
+        """
+        instances = {
+            k: replace(v, parameters=dict(v.parameters)) for k, v in self.instances.items()
+        }
+        for key, value in overrides.items():
+            inst, _, var = key.partition(".")
+            if not var or inst not in instances:
+                raise ScenarioError(
+                    f"--set {key}={value!r}: expected instance.variable with an instance of "
+                    f"{sorted(instances)}"
+                )
+            instances[inst].parameters[var] = value
+        return replace(self, instances=instances)
+
+    def fmu_paths(
+        self, fmu_dir: Path | None = None, rebuild: bool = True, log=None
+    ) -> dict[str, Path]:
+        """Instance name -> FMU path; our components are (re)built first if stale."""
+        from . import build
+
+        ours = sorted({i.component for i in self.instances.values() if i.component})
+        if ours and rebuild:
+            build.build(ours, fmu_dir, log=log)
+        paths = {}
+        for inst in self.instances.values():
+            if inst.component:
+                paths[inst.name] = build.fmu_path(inst.component, fmu_dir)
+            else:
+                p = Path(inst.fmu).expanduser()
+                if not p.is_absolute() and self.path is not None:
+                    p = self.path.parent / p
+                paths[inst.name] = p
+        return paths
+
+    def cosimulation(
+        self,
+        fmu_dir: Path | None = None,
+        output_csv: Path | None = None,
+        progress: bool = False,
+        fmu_logging: str = "warning",
+        rebuild: bool = True,
+        algorithm: str | None = None,
+        base_step: float | None = None,
+    ):
+        """Build the :class:`~wmr_cosim.master.CoSimulation` for this scenario."""
+        from .master import Connection, CoSimulation, InstanceSpec
+
+        paths = self.fmu_paths(fmu_dir, rebuild)
+        specs = [
+            InstanceSpec(
+                name=i.name,
+                fmu=paths[i.name],
+                step_multiple=i.step_multiple,
+                parameters=dict(i.parameters),
+            )
+            for i in self.instances.values()
+        ]
+        return CoSimulation(
+            specs,
+            [Connection(s, t) for s, t in self.connections],
+            sources=dict(self.sources),
+            start_time=self.start_time,
+            stop_time=self.stop_time,
+            base_step=base_step or self.base_step,
+            algorithm=algorithm or self.algorithm,
+            record=self.record,
+            record_interval=self.record_interval,
+            output_csv=output_csv,
+            progress=progress,
+            fmu_logging=fmu_logging,
+        )
+
+
+def _where(path: Path | None, key: str) -> str:
+    return f"{path}: {key}" if path else key
+
+
+def _check_type(value: Any, expected: type, where: str) -> Any:
+    if expected is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ScenarioError(f"{where}: expected a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ScenarioError(f"{where}: expected a finite number, got {value!r}")
+        return value
+    if expected is int and (isinstance(value, bool) or not isinstance(value, int)):
+        raise ScenarioError(f"{where}: expected an integer, got {value!r}")
+    if not isinstance(value, expected):
+        raise ScenarioError(f"{where}: expected {expected.__name__}, got {value!r}")
+    return value
+
+
+def _check_keys(table: dict, allowed, where: str) -> None:
+    for key in table:
+        if key not in allowed:
+            raise ScenarioError(
+                f"{where}: unknown field {key!r}; expected one of {sorted(allowed)}"
+            )
+
+
+def _parse_connection(item: Any, where: str) -> tuple[str, str]:
+    if isinstance(item, str):
+        src, arrow, dst = item.partition("->")
+        if not arrow:
+            raise ScenarioError(
+                f"{where}: expected 'instance.output -> instance.input', got {item!r}"
+            )
+    elif isinstance(item, dict):
+        _check_keys(item, {"from", "to"}, where)
+        if "from" not in item or "to" not in item:
+            raise ScenarioError(f"{where}: a connection table needs 'from' and 'to'")
+        src, dst = item["from"], item["to"]
+        if not isinstance(src, str) or not isinstance(dst, str):
+            raise ScenarioError(f"{where}: 'from' and 'to' must be strings")
+    else:
+        raise ScenarioError(f"{where}: expected a string 'a.y -> b.u' or a table {{from, to}}")
+    src, dst = src.strip(), dst.strip()
+    for end in (src, dst):
+        inst, dot, var = end.partition(".")
+        if not (inst and dot and var):
+            raise ScenarioError(f"{where}: {end!r} is not of the form instance.variable")
+    return src, dst
+
+
+def parse_scenario(data: dict[str, Any], path: Path | None = None) -> Scenario:
+    """Check a scenario given as a dict (as read from TOML) and return a :class:`Scenario`."""
+    _check_keys(data, _TOP_KEYS, _where(path, "top level"))
+    head = data.get("scenario", {})
+    _check_type(head, dict, _where(path, "[scenario]"))
+    _check_keys(head, _SCENARIO_KEYS, _where(path, "[scenario]"))
+    values = {
+        k: _check_type(v, _SCENARIO_KEYS[k], _where(path, f"scenario.{k}")) for k, v in head.items()
+    }
+    for key in ("stop_time", "base_step"):
+        if key not in values:
+            raise ScenarioError(f"{_where(path, 'scenario')}: missing field {key!r}")
+    start = values.get("start_time", 0.0)
+    if values["base_step"] <= 0.0:
+        raise ScenarioError(f"{_where(path, 'scenario.base_step')}: must be > 0 s")
+    if values["stop_time"] <= start:
+        raise ScenarioError(
+            f"{_where(path, 'scenario.stop_time')}: {values['stop_time']} must be after "
+            f"start_time {start}"
+        )
+    if "record_interval" in values and values["record_interval"] <= 0.0:
+        raise ScenarioError(f"{_where(path, 'scenario.record_interval')}: must be > 0 s")
+    algorithm = values.get("algorithm", "gauss-seidel")
+    if algorithm not in ALGORITHMS:
+        raise ScenarioError(f"{_where(path, 'scenario.algorithm')}: expected one of {ALGORITHMS}")
+
+    raw_instances = data.get("instances")
+    if not isinstance(raw_instances, dict) or not raw_instances:
+        raise ScenarioError(f"{_where(path, '[instances]')}: at least one instance is needed")
+    instances = {}
+    for name, table in raw_instances.items():
+        where = _where(path, f"instances.{name}")
+        _check_type(table, dict, where)
+        _check_keys(table, _INSTANCE_KEYS, where)
+        if "fmu" not in table:
+            raise ScenarioError(f"{where}: missing field 'fmu' (a component name or a path)")
+        fmu = _check_type(table["fmu"], str, f"{where}.fmu")
+        if fmu not in COMPONENT_NAMES and not fmu.endswith(".fmu"):
+            raise ScenarioError(
+                f"{where}.fmu: {fmu!r} is neither one of {COMPONENT_NAMES} nor a path to a .fmu"
+            )
+        multiple = _check_type(table.get("step_multiple", 1), int, f"{where}.step_multiple")
+        if multiple < 1:
+            raise ScenarioError(f"{where}.step_multiple: must be an integer >= 1")
+        params = _check_type(table.get("parameters", {}), dict, f"{where}.parameters")
+        for key, value in params.items():
+            if isinstance(value, float) and not math.isfinite(value):
+                raise ScenarioError(f"{where}.parameters.{key}: expected a finite number")
+            if not isinstance(value, int | float | str | bool):
+                raise ScenarioError(
+                    f"{where}.parameters.{key}: expected a number, boolean or string"
+                )
+        instances[name] = InstanceConfig(name, fmu, multiple, dict(params))
+
+    # a table "instance.input" = "instance.output" (each input fed once by construction), or a
+    # top-level list of "a.y -> b.u" strings / {from, to} tables
+    raw_conn = data.get("connections", {})
+    if isinstance(raw_conn, dict):
+        items = []
+        for target, source in raw_conn.items():
+            if not isinstance(source, str):
+                raise ScenarioError(
+                    f"{_where(path, f'connections.{target!r}')}: expected the source as a string "
+                    "'instance.output'"
+                )
+            items.append({"from": source, "to": target})
+        raw_conn = items
+    _check_type(raw_conn, list, _where(path, "connections"))
+    connections = [
+        _parse_connection(item, _where(path, f"connections[{i}]"))
+        for i, item in enumerate(raw_conn)
+    ]
+    for i, (src, dst) in enumerate(connections):
+        for end in (src, dst):
+            if end.partition(".")[0] not in instances:
+                raise ScenarioError(
+                    f"{_where(path, f'connections[{i}]')}: unknown instance in {end!r}; "
+                    f"instances are {sorted(instances)}"
+                )
+
+    raw_sources = data.get("sources", {})
+    _check_type(raw_sources, dict, _where(path, "[sources]"))
+    sources = {}
+    for target, spec in raw_sources.items():
+        where = _where(path, f"sources.{target!r}")
+        inst = target.partition(".")[0]
+        if inst not in instances or "." not in target:
+            raise ScenarioError(
+                f"{where}: expected instance.input with an instance of {sorted(instances)}"
+            )
+        _check_type(spec, dict, where)
+        sources[target] = source_from_dict(spec, where, base_dir=path.parent if path else None)
+
+    record_table = data.get("record", {})
+    _check_type(record_table, dict, _where(path, "[record]"))
+    _check_keys(record_table, _RECORD_KEYS, _where(path, "[record]"))
+    record = record_table.get("variables")
+    if record is not None:
+        for i, name in enumerate(record):
+            if not isinstance(name, str) or name.partition(".")[0] not in instances:
+                raise ScenarioError(
+                    f"{_where(path, f'record.variables[{i}]')}: expected instance.variable, "
+                    f"got {name!r}"
+                )
+
+    plots_table = data.get("plots", {})
+    _check_type(plots_table, dict, _where(path, "[plots]"))
+    _check_keys(plots_table, {"kinds"}, _where(path, "[plots]"))
+    plots = plots_table.get("kinds", [])
+    for kind in plots:
+        if kind not in _PLOT_KINDS:
+            raise ScenarioError(
+                f"{_where(path, 'plots.kinds')}: unknown plot {kind!r}; expected {_PLOT_KINDS}"
+            )
+
+    return Scenario(
+        path=path,
+        name=values.get("name", path.stem if path else "scenario"),
+        description=values.get("description", ""),
+        instances=instances,
+        connections=connections,
+        sources=sources,
+        start_time=start,
+        stop_time=values["stop_time"],
+        base_step=values["base_step"],
+        algorithm=algorithm,
+        record_interval=values.get("record_interval"),
+        record=record,
+        plots=list(plots),
+    )
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and check a TOML scenario file."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as err:
+        raise ScenarioError(f"{path}: cannot read scenario file ({err.strerror})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ScenarioError(f"{path}: TOML syntax error: {err}") from None
+    return parse_scenario(data, path)
+
+
+def parse_override(text: str) -> tuple[str, float | int | bool | str]:
+    """Parse ``instance.variable=value`` from ``--set`` (value: number, true/false or text)."""
+    key, eq, raw = text.partition("=")
+    key, raw = key.strip(), raw.strip()
+    if not eq or "." not in key or not raw:
+        raise ScenarioError(f"--set {text!r}: expected instance.variable=value")
+    if raw.lower() in ("true", "false"):
+        return key, raw.lower() == "true"
+    try:
+        return key, int(raw)
+    except ValueError:
+        pass
+    try:
+        value = float(raw)
+    except ValueError:
+        return key, raw
+    if not math.isfinite(value):
+        raise ScenarioError(f"--set {text!r}: value must be finite")
+    return key, value
