@@ -82,7 +82,10 @@ def run_slave_loop(
     from wmr_components.path_controller.slave import PathController
     from wmr_components.tricycle_plant.slave import TricyclePlant
 
-    slaves = {"plant": TricyclePlant(instance_name="plant"), "motor": MotorControl(instance_name="motor")}
+    slaves = {
+        "plant": TricyclePlant(instance_name="plant"),
+        "motor": MotorControl(instance_name="motor"),
+    }
     if with_path:
         slaves["path"] = PathController(instance_name="path")
     for key, values in (("plant", plant), ("motor", motor), ("path", path)):
@@ -178,3 +181,35 @@ def helper_fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     assert done.returncode == 0, done.stderr
     paths = [Path(line) for line in done.stdout.split()]
     return {Path(script).stem: path for (script, _), path in zip(jobs, paths, strict=True)}
+
+
+# --- faulty FMUs that hang or crash the process (tests/fmu_sources/bad_*.py) -------------
+
+
+@pytest.fixture(scope="session")
+def bad_fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """The faulty test FMUs of tests/fmu_sources/bad_*.py: script stem -> .fmu path.
+
+    Built in a child process like ``helper_fmus``. They hang or kill the process that runs
+    them, so tests run them only through ``wmr_cosim.isolate`` (a child process).
+    """
+    import subprocess
+    import sys
+
+    dest = tmp_path_factory.mktemp("bad_fmus")
+    scripts = sorted(str(p) for p in HELPER_FMU_SOURCES.glob("bad_*.py"))
+    code = (
+        "import sys\n"
+        "from pythonfmu.builder import FmuBuilder\n"
+        "for script in sys.argv[2:]:\n"
+        "    print(FmuBuilder.build_FMU(script, dest=sys.argv[1]))\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code, str(dest), *scripts],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    paths = [Path(line) for line in done.stdout.split()]
+    return {Path(s).stem: p for s, p in zip(scripts, paths, strict=True)}

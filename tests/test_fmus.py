@@ -4,12 +4,11 @@ process, FMU state, reset, and the declared output dependencies.
 Only the FMI plumbing is under test here (the physics is tested on the plain-Python slaves):
 the FMUs run the same code, so through FMI they must reproduce it bit for bit.
 
-Every test that loads an FMU binary does so in a fresh interpreter (``isolated``), because
-
-- with pythonfmu 0.7.0 a second instantiation of the same FMU in one process crashes it
-  (see ``test_same_fmu_twice_in_one_process`` and the test report), and
-- after a failing FMI call a pythonfmu instance must never be called again (it can
-  segfault the host); a crash in a child process fails one test instead of the session.
+Every test that loads an FMU binary does so in a fresh interpreter (``isolated``): after a
+failing FMI call a pythonfmu instance can segfault the host, and pythonfmu 0.7.0 has a
+reference-count bug at instantiation (``test_same_fmu_twice_in_one_process``); a crash or
+a hang in a child process fails one test instead of killing the session, and each test
+starts from a clean interpreter.
 The child functions are module-level (spawn pickles them by name); they return plain data and
 the assertions run in the parent.
 """
@@ -20,33 +19,65 @@ import contextlib
 import math
 import multiprocessing
 import shutil
+import traceback
 from collections.abc import Iterator
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 import fmpy
 import numpy as np
 import pytest
+from conftest import MOTOR_OUTPUTS, PATH_OUTPUTS, PLANT_OUTPUTS
 from fmpy.validation import validate_fmu
 
-from conftest import MOTOR_OUTPUTS, PATH_OUTPUTS, PLANT_OUTPUTS
-
 NAMES = ("TricyclePlant", "MotorControl", "PathController")
-OUTPUTS = {"TricyclePlant": PLANT_OUTPUTS, "MotorControl": MOTOR_OUTPUTS, "PathController": PATH_OUTPUTS}
+OUTPUTS = {
+    "TricyclePlant": PLANT_OUTPUTS,
+    "MotorControl": MOTOR_OUTPUTS,
+    "PathController": PATH_OUTPUTS,
+}
 H = 1e-3
 FIG4_PLANT = {"y0": 0.05, "theta0": math.asin(0.043 / 0.167), "v0": 0.167}
 
 
-def isolated(func, *args):
-    """Run func(*args) in a fresh interpreter and return its result (child crash -> fail)."""
+def _child(conn, func, args) -> None:
+    try:
+        result = ("ok", func(*args))
+    except BaseException:  # report anything, the parent turns it into a test failure
+        result = ("error", traceback.format_exc())
+    conn.send(result)
+    conn.close()
+
+
+def isolated(func, *args, timeout: float = 120.0):
+    """Run func(*args) in a fresh interpreter (spawn) and return its result.
+
+    A crash (segfault), a hang (killed after ``timeout`` s) or an exception in the child
+    fails the calling test with what is known about it.
+    """
     context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=1, mp_context=context) as pool:
-        future = pool.submit(func, *args)
+    receiver, sender = context.Pipe(duplex=False)
+    proc = context.Process(target=_child, args=(sender, func, args), daemon=True)
+    proc.start()
+    sender.close()
+    what = f"{func.__name__}{args!r}"
+    try:
+        if not receiver.poll(timeout):
+            proc.kill()
+            pytest.fail(f"{what} did not finish within {timeout} s (killed)")
         try:
-            return future.result(timeout=300)
-        except BrokenProcessPool:
-            pytest.fail(f"the process running {func.__name__}{args!r} crashed")
+            status, payload = receiver.recv()
+        except EOFError:
+            proc.join(10.0)
+            pytest.fail(f"the process running {what} crashed (exit code {proc.exitcode})")
+    finally:
+        proc.join(10.0)
+        if proc.is_alive():
+            proc.kill()
+            proc.join()
+        receiver.close()
+    if status == "error":
+        pytest.fail(f"{what} raised in the child process:\n{payload}")
+    return payload
 
 
 @pytest.fixture
@@ -338,17 +369,16 @@ def _twice(path: str, unzip_root: str) -> bool:
     return True
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="pythonfmu 0.7.0 findClass re-executes the FMU's entry script with the module dict "
-    "as globals and then Py_DECREFs that borrowed dict; wmr_cosim/build.py's entry script "
-    "creates no reference to its globals, so the first instantiation frees the module dict "
-    "and the second segfaults (see the test report for the one-line workaround)",
-)
 @pytest.mark.parametrize("name", NAMES)
 def test_same_fmu_twice_in_one_process(built_fmus, unzip_root, name):
-    """Two instances of one FMU in one process (FMI 2.0 allows it; the FMUs do not say
-    canBeInstantiatedOnlyOncePerProcess)."""
+    """Two instances of one FMU alive in one process (FMI 2.0 allows it; the FMUs do not
+    declare canBeInstantiatedOnlyOncePerProcess).
+
+    Regression test: pythonfmu 0.7.0's findClass re-executes the entry script with the
+    module dict as globals and then Py_DECREFs that borrowed dict; an entry script that
+    holds no reference to its globals lost its module dict at the first instantiation and
+    the second one crashed (or spun forever).
+    """
     assert isolated(_twice, str(built_fmus[name]), str(unzip_root)) is True
 
 
@@ -521,30 +551,7 @@ def test_no_undeclared_direct_feedthrough(dependencies, name):
         assert any(observed.values())  # some feedthrough exists and was detected
 
 
-@pytest.mark.parametrize(
-    "name",
-    [
-        "TricyclePlant",
-        pytest.param(
-            "MotorControl",
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="components/motor_control/slave.py declares u_drive dependent on "
-                "v_ref, alpha and u_steer on alpha_ref, alpha, omega_steer_ref, but eq. (7) "
-                "has no direct feedthrough from the references (integral action): only "
-                "omega_drive -> u_drive and omega_steer -> u_steer are real",
-            ),
-        ),
-        pytest.param(
-            "PathController",
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="components/path_controller/slave.py declares e_x, e_y dependent on "
-                "theta (depends_on=_POSE), but eq. (4) gives them from x, y only",
-            ),
-        ),
-    ],
-)
+@pytest.mark.parametrize("name", ["TricyclePlant", "MotorControl", "PathController"])
 def test_declared_dependencies_are_real(dependencies, name):
     """An output declared dependent on an input changes when that input is perturbed."""
     declared, observed = dependencies[name]

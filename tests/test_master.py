@@ -149,7 +149,8 @@ def test_two_integrator_oscillator_gauss_seidel_is_symplectic_euler_jacobi_expli
 
 def test_execution_order_puts_feedthrough_after_its_source_and_uses_new_values(fmus):
     # Listed integ, gain, clock; gain has feedthrough from u, so clock must precede it. The
-    # integrator (no feedthrough) keeps its place and sees the gain's previous value.
+    # integrator (no feedthrough) is free to go anywhere; it goes after the gain that feeds
+    # it, so the chain is stepped in data-flow order and the integrator sees the new value.
     k, h, n = 3.0, 0.25, 12
     sim = CoSimulation(
         [
@@ -161,14 +162,13 @@ def test_execution_order_puts_feedthrough_after_its_source_and_uses_new_values(f
         stop_time=n * h,
         base_step=h,
     )
-    assert sim.execution_order() == ["integ", "clock", "gain"]
+    assert sim.execution_order() == ["clock", "gain", "integ"]
     result = sim.run()
-    # After step n the gain holds k * t_n (clock.t_start is the last communication point);
-    # the integrator at step n used the gain's value from step n-1, i.e. k * t_{n-1} (0 at n=0).
-    x, gain_seen = [0.0], 0.0
+    # After step n the gain holds k * t_n (clock.t_start is the last communication point),
+    # and the integrator stepping after it integrates that value over [t_n, t_n+1].
+    x = [0.0]
     for step in range(n):
-        x.append(x[-1] + h * (1.0 * gain_seen))
-        gain_seen = k * (step * h)
+        x.append(x[-1] + h * (k * (step * h)))
     np.testing.assert_array_equal(result["integ.x"], x)
     np.testing.assert_array_equal(result["gain.y"][1:], k * (np.arange(n) * h))
 

@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 import pytest
+
 from wmr_components.motor_control import model as mc
 from wmr_components.motor_control.slave import PORTS as MOTOR_PORTS
 from wmr_components.tricycle_plant import model as pm
@@ -68,10 +69,10 @@ def test_velocity_loop_follows_reference_models(slave_loop):
     late = t > T_FAST
 
     # The real loop against the ideal two-pole loop. They differ by the armature
-    # inductance (L/R = 1 ms, an extra pole at -1000 1/s), the sampling (zero-order hold and
-    # the integral that only includes errors up to t_(k-1): about 1.5 ms of delay in a loop
-    # whose pole is at 288 1/s) and Coulomb friction (0.19 rad/s^2, removed by the integral).
-    # Measured: 2.0 % of the step at most (in the first steps), 1.0 % after T_FAST.
+    # inductance (L/R = 1 ms, an extra pole at -1000 1/s), the sampling (zero-order hold over
+    # h = 1 ms, and an integral holding the errors up to t_(k-1) only: about one step of
+    # delay in a loop whose pole is at 288 1/s) and Coulomb friction (0.19 rad/s^2, removed
+    # by the integral). Measured: 2.0 % of the step at most (first steps), 1.0 % after T_FAST.
     dev_ideal = np.abs(omega - ideal) / step
     assert dev_ideal.max() < 0.025
     assert dev_ideal[late].max() < 0.015
@@ -137,7 +138,7 @@ def test_steering_angle_loop_follows_eq11_and_eq9(slave_loop):
 
 
 @pytest.mark.parametrize("v_ref", [0.167, 0.3])
-def test_drive_loop_holds_speed_at_R_while_steered(slave_loop, v_ref):
+def test_drive_loop_holds_speed_at_r_while_steered(slave_loop, v_ref):
     """alpha held at 0.3 rad: the front wheel must roll at v / cos(alpha) for v at R = v_ref.
 
     A loop that held the front wheel at v_ref / r instead would give v = v_ref cos(0.3),
@@ -212,8 +213,9 @@ def test_antiwindup_recovers_at_once_when_the_reference_drops(slave_loop):
     u, omega = r["u_steer"], r["omega_steer"]
     assert np.abs(u).max() <= U_MAX
     assert u[1] == U_MAX  # the huge error saturates the amplifier at once
-    # after the drop the voltage leaves the limit at the first step and brakes within 2
-    assert u[K_DROP] < U_MAX and u[K_DROP + 2] < 0.0
+    # the output at the drop still integrates the huge error of the step before it; from the
+    # next step on the voltage has left the limit, and it brakes within 2 steps
+    assert u[K_DROP + 1] < U_MAX and u[K_DROP + 2] < 0.0
     # no wind-up: the speed returns to 0 without overshoot (eq. (8) from Omega(drop) would
     # take 5/kv = 0.17 s to 0.7 %; the loop starts braking with the motor accelerating)
     omega_drop = omega[K_DROP]
@@ -232,13 +234,6 @@ def test_antiwindup_recovers_at_once_when_the_reference_drops(slave_loop):
     assert wound[:, 2].max() > PLANT.steer_limit
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="components/motor_control/model.py VelocityLoop.update clamps the integral with "
-    "the speed measured at t_k, but the voltage applied over the next step is computed with "
-    "the speed at t_(k+1): under sustained saturation the output sits near "
-    "U_max / (1 + b ka h) (measured 18.7 V) instead of 24 V (see the test report)",
-)
 def test_sustained_saturation_uses_the_full_voltage(slave_loop):
     """While the error stays huge (>= 998 rad/s) the amplifier should stay at +U_max."""
     r = slave_loop(0.1, motor={"steer_mode": 1}, commands=windup_command, with_path=False)

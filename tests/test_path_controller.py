@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 import pytest
+
 from wmr_components.path_controller import model as pc
 from wmr_components.path_controller.slave import PORTS as PATH_PORTS
 from wmr_components.path_controller.slave import PathController
@@ -108,7 +109,12 @@ def test_errors_for_shifted_and_rotated_lines(line_x, line_y, heading_deg):
     slave = controller(line_x=line_x, line_y=line_y, line_heading=heading)
     tangent = np.array([math.cos(heading), math.sin(heading)])
     normal = np.array([-math.sin(heading), math.cos(heading)])  # left of the direction
-    for e_x, e_y, e_theta in [(0.0, 0.0, 0.0), (2.5, 0.1, 0.2), (-1.0, -0.3, -1.0), (0.4, 0.7, 3.0)]:
+    for e_x, e_y, e_theta in [
+        (0.0, 0.0, 0.0),
+        (2.5, 0.1, 0.2),
+        (-1.0, -0.3, -1.0),
+        (0.4, 0.7, 3.0),
+    ]:
         point = np.array([line_x, line_y]) + e_x * tangent + e_y * normal
         theta = heading + e_theta
         out = evaluate(slave, point[0], point[1], theta, 0.2)

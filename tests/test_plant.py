@@ -12,6 +12,7 @@ import math
 import numpy as np
 import pytest
 from scipy.integrate import cumulative_simpson, solve_ivp
+
 from wmr_components.tricycle_plant import model
 from wmr_components.tricycle_plant.model import (
     IALPHA,
@@ -151,17 +152,19 @@ def coast_kane(p: PlantParameters, t_eval: np.ndarray, naive: bool = False):
         c1, _ = model.coriolis(a, y[0], ad, p, c)
         return [-((2.0 if naive else 1.0) * c1 + m12 * add) / m11]
 
-    sol = solve_ivp(rhs, (0.0, t_eval[-1]), [V_START], t_eval=t_eval, rtol=1e-11, atol=1e-13)
+    sol = solve_ivp(
+        rhs, (0.0, t_eval[-1]), [V_START], t_eval=t_eval, rtol=1e-11, atol=1e-13, method="DOP853"
+    )
     assert sol.success
     return sol.y[0]
 
 
-def coast_newton(m, inertia, a, l, m_front, t_eval):
+def coast_newton(m, inertia, a, wheelbase, m_front, t_eval):
     """Independent model: Newton-Euler for (x, y, theta) of R with Lagrange multipliers.
 
     A planar rigid platform (mass m, yaw inertia ``inertia`` about its centre of mass G at
-    distance a ahead of R) carries a point mass m_front at the steering axis F (distance l
-    ahead of R). Two no-side-slip constraints A(q, t) q' = 0:
+    distance a ahead of R) carries a point mass m_front at the steering axis F (distance
+    l = wheelbase ahead of R). Two no-side-slip constraints A(q, t) q' = 0:
     rear axle  -sin(theta) x' + cos(theta) y' = 0,
     front      velocity of F perpendicular to the wheel direction phi = theta + alpha(t):
                -sin(phi) x' + cos(phi) y' + l cos(alpha) theta' = 0.
@@ -169,6 +172,7 @@ def coast_newton(m, inertia, a, l, m_front, t_eval):
     reduction to quasi-velocities, no kinetic-energy substitution). Returns v(t) and the
     largest constraint violation.
     """
+    l = wheelbase  # noqa: E741 (the paper's symbol)
     total = m + m_front
     s = m * a + m_front * l  # first moment about R
     yaw = inertia + m * a * a + m_front * l * l  # about R
@@ -197,7 +201,9 @@ def coast_newton(m, inertia, a, l, m_front, t_eval):
         return [xd, yd, thd, *qdd]
 
     y0 = [0.0, 0.0, 0.0, V_START, 0.0, 0.0]  # alpha(0) = 0: straight, theta' = 0
-    sol = solve_ivp(rhs, (0.0, t_eval[-1]), y0, t_eval=t_eval, rtol=1e-11, atol=1e-13)
+    sol = solve_ivp(
+        rhs, (0.0, t_eval[-1]), y0, t_eval=t_eval, rtol=1e-11, atol=1e-13, method="DOP853"
+    )
     assert sol.success
     x, y, th, xd, yd, thd = sol.y
     v = np.cos(th) * xd + np.sin(th) * yd
@@ -215,7 +221,7 @@ def test_newton_reference_reproduces_the_notes_value():
     """The Newton code itself, cross-checked with the reading notes' number (no front mass)."""
     t = np.array([0.0, 1.0])
     v, drift = coast_newton(22.0, 0.25, 0.05, 0.16, 0.0, t)
-    assert drift < 1e-9  # index reduction keeps the constraints (rtol 1e-11)
+    assert drift < 1e-9  # index reduction keeps the constraints (measured 3e-13)
     # notes: v(1 s) = 0.481467 (6 digits); naive Lagrange gives 0.463620
     assert abs(v[1] - 0.481467) < 1e-5
 
@@ -230,8 +236,8 @@ def test_coasting_with_prescribed_steering_matches_newton(mass_front):
     assert c.steer_inertia == 0.0 and c.steer_coupling == 0.0
     v = coast_kane(p, T_COAST)
 
-    # (a) kinetic energy constant: no work is done on a coasting vehicle (rtol 1e-11 of the
-    # integration gives ~1e-11; a wrong coupling term changes T by percent)
+    # (a) kinetic energy constant: no work is done on a coasting vehicle (DOP853 at rtol 1e-11:
+    # measured 1.3e-11; a wrong coupling term changes T by percent)
     energies = []
     torques = []
     for t, vi in zip(T_COAST, v, strict=True):
@@ -246,7 +252,7 @@ def test_coasting_with_prescribed_steering_matches_newton(mass_front):
         torques.append(c2 + m12 * v_dot + m22 * add)
     energies = np.array(energies)
     assert np.max(np.abs(energies / energies[0] - 1.0)) < 1e-9
-    # (b) exactly zero with I_f = J_s = 0 (naive Lagrange: -1/2 dM11/dalpha v^2, ~0.1 N m)
+    # (b) exactly zero with I_f = J_s = 0 (naive Lagrange: -1/2 dM11/dalpha v^2, up to 1.6 N m)
     assert np.max(np.abs(torques)) < 1e-12
     # the speed really changes (yaw energy), so (a) is not trivially true
     assert v.min() < 0.97 * V_START
@@ -256,7 +262,7 @@ def test_coasting_with_prescribed_steering_matches_newton(mass_front):
         p.mass_platform, p.inertia_platform, p.com_offset, p.wheelbase, mass_front, T_COAST
     )
     assert drift < 1e-9
-    # both integrated at rtol 1e-11: measured 2e-10; 1e-6 required (naive: 2e-2, below)
+    # both integrated at rtol 1e-11: measured 7e-12; 1e-6 required (naive: 2e-2, below)
     assert np.max(np.abs(v - v_newton)) < 1e-6
 
     # the naive Lagrange variant is far off (0.018 m/s at 1 s for no front mass)
@@ -283,7 +289,9 @@ def test_steering_torque_work_equals_energy_change_with_steering_inertia():
         q2 = c2 + m12 * v_dot + m22 * add
         return [v_dot, ad * q2]
 
-    sol = solve_ivp(rhs, (0.0, 2.0), [V_START, 0.0], t_eval=T_COAST, rtol=1e-11, atol=1e-13)
+    sol = solve_ivp(
+        rhs, (0.0, 2.0), [V_START, 0.0], t_eval=T_COAST, rtol=1e-11, atol=1e-13, method="DOP853"
+    )
     assert sol.success
     energy = []
     for t, vi in zip(T_COAST, sol.y[0], strict=True):

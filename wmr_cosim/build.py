@@ -227,6 +227,10 @@ def finish_model_description(xml: bytes, ports) -> bytes:
             # outputs are calculated from the state: no start value, listed as initial unknowns
             sv.set("initial", "calculated")
             typed.attrib.pop("start", None)
+        elif port.causality == "input":
+            # FMI 2.0 (section 2.2.7, case D): an input has a start value but no "initial"
+            # attribute; some importers (MapleSim) reject the FMU if it is there
+            sv.attrib.pop("initial", None)
         if typed.tag == "Real" and port.unit:
             typed.set("unit", port.unit)
             used_units.add(port.unit)

@@ -51,7 +51,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from . import robot
     from .scenario import load_scenario, parse_override
 
-    scenario = load_scenario(args.scenario or default_scenario())
+    path = Path(args.scenario or default_scenario())
+    if path.suffix.lower() in (".ssp", ".ssd"):  # an SSP 1.0 system (wmr_cosim.ssp)
+        from .ssp import load_ssp
+
+        scenario = load_ssp(path)
+    else:
+        scenario = load_scenario(path)
     scenario = scenario.with_overrides(dict(parse_override(s) for s in args.set))
     out_dir = Path(args.out or Path("results") / scenario.name)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -72,7 +78,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
         )
         try:
             with sim:
-                result = sim.run()
+                if args.isolate or args.timeout is not None:
+                    from .isolate import run_isolated  # a crashing or hanging FMU: see there
+
+                    result = run_isolated(sim, timeout=args.timeout)
+                else:
+                    result = sim.run()
         except FMUError as err:
             print(f"wmr-cosim: error: {err}", file=sys.stderr)
             print(f"wmr-cosim: results up to the failure are in {csv_path}", file=sys.stderr)
@@ -189,6 +200,18 @@ def make_parser() -> argparse.ArgumentParser:
         help="FMU log messages to show (default: warning)",
     )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
+    p.add_argument(
+        "--isolate",
+        action="store_true",
+        help="run the co-simulation in a child process: an FMU that crashes or hangs is "
+        "reported and the rows computed before are kept",
+    )
+    p.add_argument(
+        "--timeout",
+        type=float,
+        metavar="S",
+        help="with --isolate (implied): stop the run after S seconds of wall time",
+    )
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("info", help="instances, connections, execution order, step sizes")

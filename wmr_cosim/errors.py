@@ -34,12 +34,22 @@ class WmrCosimError(Exception):
     result: Result | None = None
 
     def append_detail(self, text: str) -> None:
-        """Add a sentence to the message (``str(err)``), e.g. where partial results went."""
+        """Add a sentence to the message (``str(err)``), e.g. where partial results went.
+
+        Args:
+            text: the sentence, appended after ``"; "``.
+        """
         self.args = (f"{self.args[0] if self.args else ''}; {text}",) + self.args[1:]
 
 
 class ScenarioError(WmrCosimError):
-    """A bad scenario file or field: the message names the file (if any) and the field."""
+    """A bad scenario file or field: the message names the file (if any) and the field.
+
+    Args:
+        message: what is wrong and what was expected.
+        file: the scenario (or data) file, kept as ``err.file`` and put first in the message.
+        field: the field or keyword, kept as ``err.field`` and put before the message.
+    """
 
     def __init__(self, message: str, *, file: str | Path | None = None, field: str | None = None):
         self.file = Path(file) if file is not None else None
@@ -63,6 +73,10 @@ class AlgebraicLoopError(ConnectionSpecError):
     """Connections that close a loop through direct feedthrough only.
 
     ``loop`` lists the ``instance.variable`` names on the cycle in order.
+
+    Args:
+        message: the loop and how to break it.
+        loop: the ``instance.variable`` names on the cycle, in order (``err.loop``).
     """
 
     def __init__(self, message: str, loop: list[str] | None = None):
@@ -75,6 +89,14 @@ class FMUError(WmrCosimError):
 
     Attributes name the instance, the simulation time, the FMI call, the status label and the
     FMU's last log messages; the message contains all of them.
+
+    Args:
+        message: the full message (instance, time, call, status and log included).
+        instance: name of the instance that failed (``err.instance``).
+        time: simulation time of the failing call [s] (``err.time``).
+        call: the FMI function, e.g. ``"fmi2DoStep"`` (``err.call``).
+        status: ``"discard"``, ``"error"``, ``"fatal"`` or ``"refused"`` (``err.status``).
+        log: the FMU's last log messages (``err.log``).
     """
 
     def __init__(
@@ -115,6 +137,10 @@ class FMULoadError(WmrCosimError):
     """A missing or unreadable FMU, or one that is not FMI 2.0 co-simulation.
 
     The message starts with the path.
+
+    Args:
+        message: what is wrong with the FMU.
+        path: the FMU file (``err.path``), put first in the message.
     """
 
     def __init__(self, message: str, *, path: str | Path):

@@ -18,15 +18,16 @@ Execution order (Gauss-Seidel)
     For every connection ``A.o -> B.i`` (``A != B``) where ``B`` has direct feedthrough from
     ``i`` to some output, ``A`` must step before ``B``, so that ``B`` sees ``A``'s new value.
     Connections into inputs without direct feedthrough (e.g. into a plant that integrates)
-    impose nothing, so such instances run first. Among instances free to go, the one listed
-    first goes first. If these constraints form a cycle of instances without a variable-level
+    impose nothing, so such instances run first. Among instances free to go, one whose other
+    sources (connections without feedthrough) have all stepped goes first, so that data flows
+    forward where nothing forbids it (a controller that integrates its reference still sees
+    the new reference); ties go to the instance listed first. If these constraints form a cycle of instances without a variable-level
     loop (possible when one instance has feedthrough on some ports only), the cycle is broken at
     the instance listed first and a warning says which constraint was dropped.
 """
 
 from __future__ import annotations
 
-import heapq
 import logging
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
@@ -125,11 +126,16 @@ def execution_order(
         for b in targets:
             indegree[b] += 1
 
-    ready = [index[name] for name in instances if indegree[name] == 0]
-    heapq.heapify(ready)
+    # sources whose new values an instance would also like to see (no feedthrough needed)
+    soft_pred: dict[str, set[str]] = {name: set() for name in instances}
+    for src_inst, _src_var, dst_inst, _dst_var in edges:
+        if src_inst != dst_inst:
+            soft_pred[dst_inst].add(src_inst)
+
     order: list[str] = []
     placed: set[str] = set()
     while len(order) < len(instances):
+        ready = [n for n in instances if n not in placed and indegree[n] == 0]
         if not ready:
             # A cycle of instance constraints without an algebraic loop: break it at the
             # instance listed first, and say which constraints it overrides.
@@ -141,16 +147,11 @@ def execution_order(
                 name,
                 ", ".join(dropped),
             )
-            indegree[name] = 0
-            heapq.heappush(ready, index[name])
-        k = heapq.heappop(ready)
-        name = instances[k]
-        if name in placed:
-            continue
+            ready = [name]
+        fed = [n for n in ready if soft_pred[n] <= placed]
+        name = (fed or ready)[0]
         order.append(name)
         placed.add(name)
         for b in succ[name]:
             indegree[b] -= 1
-            if indegree[b] == 0 and b not in placed:
-                heapq.heappush(ready, index[b])
     return order

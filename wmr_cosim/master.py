@@ -5,7 +5,8 @@ It knows nothing about the models it runs. A run goes:
 1. :meth:`CoSimulation.check` reads every model description and validates the instances,
    parameters, connections, sources, recorded names and the time grid, and orders the
    instances (:mod:`wmr_cosim.graph`). Nothing is extracted or instantiated.
-2. :meth:`CoSimulation.run` extracts each FMU into one temporary folder (always removed),
+2. :meth:`CoSimulation.run` extracts each FMU into one temporary folder (always removed;
+   :func:`wmr_cosim.archive.safe_extract` refuses escaping entries, links and zip bombs),
    instantiates all, calls ``fmi2SetupExperiment(t0)`` (no stop time: the FMU's own
    ``t + h`` may land a rounding error past it), sets start values of variables with
    ``initial="approx"``, ``fmi2EnterInitializationMode``, sets the other parameters and start
@@ -55,7 +56,6 @@ import shutil
 import sys
 import tempfile
 import time as _time
-import zipfile
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -80,6 +80,7 @@ from fmpy.fmi2 import (
 )
 
 from wmr_cosim import graph
+from wmr_cosim.archive import ArchiveError, UnsafeArchiveError, check_archive, safe_extract
 from wmr_cosim.errors import (
     AlgebraicLoopError,
     ConnectionSpecError,
@@ -653,13 +654,26 @@ class CoSimulation:
     ):
         """Describe a co-simulation; nothing is loaded until :meth:`check` or :meth:`run`.
 
-        ``sources`` maps ``"instance.input"`` to a callable ``t -> float``
-        (:mod:`wmr_cosim.sources`). ``record`` lists ``"instance.variable"`` names (None: all
-        outputs of all instances). ``record_interval`` must be an integer multiple of
-        ``base_step`` (None: every step). ``output_csv`` receives the rows as the run goes.
-        ``fmu_logging`` selects which FMU log messages reach the Python logger
-        ``"wmr_cosim.fmu"``: ``"off"`` (FMU logging switched off entirely, so an FMUError
-        cannot quote the FMU), ``"error"``, ``"warning"``, ``"info"`` or ``"debug"``.
+        Args:
+            instances: the FMU instances (:class:`InstanceSpec`), names unique.
+            connections: output -> input couplings (:class:`Connection`); an input takes
+                one feed.
+            sources: ``"instance.input"`` -> callable ``t -> float``
+                (:mod:`wmr_cosim.sources`) for inputs not fed by a connection.
+            start_time: t0 [s].
+            stop_time: end of the run [s]; an integer number of ``base_step`` after t0.
+            base_step: the base communication step h [s]; t_n = t0 + n h.
+            algorithm: ``"gauss-seidel"`` or ``"jacobi"`` (see the module docstring).
+            record: ``"instance.variable"`` names to record (None: all outputs of all
+                instances).
+            record_interval: recording interval [s], an integer multiple of ``base_step``
+                (None: every step).
+            output_csv: CSV file that receives the rows as the run goes (None: none).
+            progress: show a tqdm progress bar on stderr.
+            fmu_logging: which FMU log messages reach the Python logger
+                ``"wmr_cosim.fmu"``: ``"off"`` (FMU logging switched off entirely, so an
+                FMUError cannot quote the FMU), ``"error"``, ``"warning"``, ``"info"`` or
+                ``"debug"``.
         """
         self.instances = list(instances)
         self.connections = list(connections)
@@ -709,9 +723,13 @@ class CoSimulation:
         if key in self._md_cache:
             return self._md_cache[key]
         try:
+            # untrusted archive: refuse escaping entries, links and zip bombs before reading it
+            names = {info.filename for info in check_archive(path)}
             md = fmpy.read_model_description(str(path), validate=False)
-            with zipfile.ZipFile(path) as zf:
-                names = set(zf.namelist())
+        except UnsafeArchiveError as exc:
+            raise FMULoadError(exc.reason, path=path) from exc
+        except ArchiveError as exc:
+            raise FMULoadError(f"cannot read the FMU: {exc.reason}", path=path) from exc
         except Exception as exc:
             raise FMULoadError(f"cannot read the FMU: {exc}", path=path) from exc
         if md.fmiVersion != "2.0":
@@ -1025,9 +1043,30 @@ class CoSimulation:
                 raise ScenarioError(
                     f"is {v.type}, expected {expected}, got {value!r}", field=f"parameter {where}"
                 )
+            self._check_bounds(ip, v, value, where)
             # FMI 2.0 allows "approx" start values only before initialization mode.
             target = ip.params_before_init if v.initial == "approx" else ip.params_in_init
             target.append((v, value))
+
+    @staticmethod
+    def _check_bounds(ip: _InstancePlan, v: Any, value: Any, where: str) -> None:
+        """Refuse a number outside the min/max the model description declares for ``v``."""
+        if not _is_number(value):
+            return
+        for bound in ("min", "max"):
+            text = getattr(v, bound, None)
+            if text is None and v.declaredType is not None:
+                text = getattr(v.declaredType, bound, None)
+            try:
+                limit = float(text)
+            except (TypeError, ValueError):  # absent, or malformed: nothing to check against
+                continue
+            if value < limit if bound == "min" else value > limit:
+                side = "below its minimum" if bound == "min" else "above its maximum"
+                raise ScenarioError(
+                    f"{value!r} is {side} {text} (declared in {ip.spec.fmu.name})",
+                    field=f"parameter {where}",
+                )
 
     # -- running -----------------------------------------------------------------------------
 
@@ -1108,9 +1147,11 @@ class CoSimulation:
             if path not in unzipped:
                 target = tmp / f"{k}_{ip.name}"
                 try:
-                    unzipped[path] = Path(fmpy.extract(str(path), unzipdir=str(target)))
-                except Exception as exc:
-                    raise FMULoadError(f"cannot extract the FMU: {exc}", path=ip.spec.fmu) from exc
+                    unzipped[path] = safe_extract(path, target)
+                except ArchiveError as exc:
+                    raise FMULoadError(
+                        f"cannot extract the FMU: {exc.reason}", path=ip.spec.fmu
+                    ) from exc
             slave = _Slave(ip, self.base_step)
             slaves.append(slave)
             slave.load(unzipped[path], self.fmu_logging)

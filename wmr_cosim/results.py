@@ -28,7 +28,15 @@ def _dtype(names: Sequence[str]) -> np.dtype:
 
 class Result:
     """Recorded time series: ``result["plant.x"]`` is a float64 array aligned with
-    ``result.time``."""
+    ``result.time``.
+
+    ``len(result)`` is the number of rows, ``"plant.x" in result`` tests for a column, and
+    an unknown name raises a KeyError that lists the recorded ones.
+
+    Args:
+        data: NumPy structured array whose first field is ``"time"``, then one float64 field
+            per recorded ``"instance.variable"``.
+    """
 
     def __init__(self, data: np.ndarray):
         if data.dtype.names is None or data.dtype.names[:1] != ("time",):
@@ -37,7 +45,12 @@ class Result:
 
     @classmethod
     def from_columns(cls, columns: dict[str, Sequence[float] | np.ndarray]) -> Result:
-        """Build from a mapping name -> values; it must contain ``"time"``."""
+        """Build from a mapping name -> values; it must contain ``"time"``.
+
+        Args:
+            columns: ``"time"`` and ``"instance.variable"`` names -> sequences of equal
+                length (``"time"`` becomes the first field whatever its position).
+        """
         names = ["time"] + [n for n in columns if n != "time"]
         data = np.empty(len(columns["time"]), dtype=_dtype(names))
         for name in names:
@@ -61,6 +74,7 @@ class Result:
 
     @property
     def time(self) -> np.ndarray:
+        """The time column [s] (``result["time"]``)."""
         return self._data["time"]
 
     def __getitem__(self, name: str) -> np.ndarray:
@@ -86,7 +100,11 @@ class Result:
         )
 
     def to_csv(self, path: str | Path) -> Path:
-        """Write ``time,instance.variable,...`` with exact (repr) floats; returns the path."""
+        """Write ``time,instance.variable,...`` with exact (repr) floats; returns the path.
+
+        Args:
+            path: the CSV file to write (replaced if it exists; its folder must exist).
+        """
         path = Path(path)
         with path.open("w", newline="") as fh:
             fh.write(_header(self._data.dtype.names))
@@ -96,7 +114,14 @@ class Result:
 
     @classmethod
     def from_csv(cls, path: str | Path) -> Result:
-        """Read a CSV written by :meth:`to_csv` or by the master's ``output_csv``."""
+        """Read a CSV written by :meth:`to_csv` or by the master's ``output_csv``.
+
+        Args:
+            path: the CSV file; its header must start with ``time``.
+
+        Raises:
+            ScenarioError: the file cannot be read or is not such a CSV (names the line).
+        """
         path = Path(path)
         try:
             text = path.read_text()
@@ -124,7 +149,11 @@ class Result:
         return cls(data)
 
     def to_pandas(self) -> Any:
-        """A pandas DataFrame indexed by time (needs pandas, which is not a dependency)."""
+        """A pandas DataFrame indexed by time (needs pandas, which is not a dependency).
+
+        Raises:
+            WmrCosimError: pandas is not installed (the message says how to install it).
+        """
         try:
             import pandas as pd
         except ImportError as exc:

@@ -28,7 +28,7 @@ _SCENARIO_KEYS = {
     "algorithm": str,
     "record_interval": float,
 }
-_INSTANCE_KEYS = {"fmu": str, "step_multiple": int, "parameters": dict}
+_INSTANCE_KEYS = {"fmu": str, "step_multiple": int, "parameters": dict, "ports": dict}
 _TOP_KEYS = {"scenario", "instances", "connections", "sources", "record", "plots"}
 _RECORD_KEYS = {"variables": list}
 _PLOT_KINDS = ("trajectory", "cross_track", "steering", "velocity_loop", "speed")
@@ -43,6 +43,8 @@ class InstanceConfig:
     fmu: str
     step_multiple: int = 1
     parameters: dict[str, float | int | bool | str] = field(default_factory=dict)
+    # scenario name -> FMU variable name, for an FMU whose ports are named differently
+    ports: dict[str, str] = field(default_factory=dict)
 
     @property
     def component(self) -> str | None:
@@ -52,7 +54,16 @@ class InstanceConfig:
 
 @dataclass
 class Scenario:
-    """A loaded and checked scenario file."""
+    """A loaded and checked scenario file.
+
+    The fields mirror the file (``docs/scenarios.md``): ``instances`` maps names to
+    :class:`InstanceConfig`, ``connections`` holds ``(source, target)`` pairs of
+    ``"instance.variable"`` names, ``sources`` maps ``"instance.input"`` to a signal of
+    :mod:`wmr_cosim.sources`, ``record`` is the list of recorded names (None: all outputs),
+    ``plots`` the plot kinds; times in s. ``path`` is the file it was read from (None if
+    built in code); relative FMU paths are relative to its folder. Change a copy with
+    :meth:`with_overrides`, :func:`wmr_cosim.configure` or :func:`dataclasses.replace`.
+    """
 
     path: Path | None
     name: str
@@ -73,9 +84,13 @@ class Scenario:
 
         Unknown instances raise ScenarioError here; unknown variables are rejected when the
         FMU's model description is read (``CoSimulation.check``).
+
+        Args:
+            overrides: ``{"instance.variable": value}`` (as ``--set`` on the command line).
         """
         instances = {
-            k: replace(v, parameters=dict(v.parameters)) for k, v in self.instances.items()
+            k: replace(v, parameters=dict(v.parameters), ports=dict(v.ports))
+            for k, v in self.instances.items()
         }
         for key, value in overrides.items():
             inst, _, var = key.partition(".")
@@ -87,10 +102,29 @@ class Scenario:
             instances[inst].parameters[var] = value
         return replace(self, instances=instances)
 
+    def fmu_variable(self, name: str) -> str:
+        """``"instance.variable"`` with the variable renamed by the instance's ``ports`` table.
+
+        Names that are not in the table (or not of the form instance.variable) are returned
+        unchanged.
+        """
+        inst, dot, var = name.partition(".")
+        config = self.instances.get(inst)
+        if not dot or config is None or var not in config.ports:
+            return name
+        return f"{inst}.{config.ports[var]}"
+
     def fmu_paths(
         self, fmu_dir: Path | None = None, rebuild: bool = True, log=None
     ) -> dict[str, Path]:
-        """Instance name -> FMU path; our components are (re)built first if stale."""
+        """Instance name -> FMU path; our components are (re)built first if stale.
+
+        Args:
+            fmu_dir: folder of the component FMUs (None: the default of
+                :func:`wmr_cosim.build.default_fmu_dir`).
+            rebuild: build the component FMUs whose sources changed before returning.
+            log: callable for the build's progress messages, or None for silence.
+        """
         from . import build
 
         ours = sorted({i.component for i in self.instances.values() if i.component})
@@ -117,28 +151,42 @@ class Scenario:
         algorithm: str | None = None,
         base_step: float | None = None,
     ):
-        """Build the :class:`~wmr_cosim.master.CoSimulation` for this scenario."""
+        """Build the :class:`~wmr_cosim.master.CoSimulation` for this scenario.
+
+        Args:
+            fmu_dir: folder of the component FMUs (None: the default).
+            output_csv: CSV file the master writes the rows to as the run goes.
+            progress: show a progress bar on stderr.
+            fmu_logging: FMU messages forwarded to Python logging (``"off"``, ``"error"``,
+                ``"warning"``, ``"info"``, ``"debug"``).
+            rebuild: build stale component FMUs first.
+            algorithm: ``"gauss-seidel"`` or ``"jacobi"`` instead of the scenario's (None:
+                the scenario's).
+            base_step: base step [s] instead of the scenario's (None: the scenario's).
+        """
         from .master import Connection, CoSimulation, InstanceSpec
 
         paths = self.fmu_paths(fmu_dir, rebuild)
+        # the master sees the FMUs' own variable names: translate through the ports tables
+        fmu_name = self.fmu_variable
         specs = [
             InstanceSpec(
                 name=i.name,
                 fmu=paths[i.name],
                 step_multiple=i.step_multiple,
-                parameters=dict(i.parameters),
+                parameters={i.ports.get(k, k): v for k, v in i.parameters.items()},
             )
             for i in self.instances.values()
         ]
         return CoSimulation(
             specs,
-            [Connection(s, t) for s, t in self.connections],
-            sources=dict(self.sources),
+            [Connection(fmu_name(s), fmu_name(t)) for s, t in self.connections],
+            sources={fmu_name(k): v for k, v in self.sources.items()},
             start_time=self.start_time,
             stop_time=self.stop_time,
             base_step=base_step or self.base_step,
             algorithm=algorithm or self.algorithm,
-            record=self.record,
+            record=None if self.record is None else [fmu_name(r) for r in self.record],
             record_interval=self.record_interval,
             output_csv=output_csv,
             progress=progress,
@@ -197,6 +245,27 @@ def _parse_connection(item: Any, where: str) -> tuple[str, str]:
     return src, dst
 
 
+def _parse_ports(table: Any, where: str) -> dict[str, str]:
+    """``ports = { scenario_name = "fmu_variable_name" }``: each FMU variable used once."""
+    _check_type(table, dict, where)
+    ports: dict[str, str] = {}
+    used: dict[str, str] = {}
+    for key, value in table.items():
+        if not isinstance(value, str) or not value.strip():
+            raise ScenarioError(
+                f"{where}.{key}: expected the FMU's variable name as a string, got {value!r}"
+            )
+        value = value.strip()
+        if value in used:
+            raise ScenarioError(
+                f"{where}.{key}: FMU variable {value!r} is already mapped from {used[value]!r}; "
+                "each FMU variable can stand for one scenario name only"
+            )
+        used[value] = key
+        ports[key] = value
+    return ports
+
+
 def parse_scenario(data: dict[str, Any], path: Path | None = None) -> Scenario:
     """Check a scenario given as a dict (as read from TOML) and return a :class:`Scenario`."""
     _check_keys(data, _TOP_KEYS, _where(path, "top level"))
@@ -249,7 +318,8 @@ def parse_scenario(data: dict[str, Any], path: Path | None = None) -> Scenario:
                 raise ScenarioError(
                     f"{where}.parameters.{key}: expected a number, boolean or string"
                 )
-        instances[name] = InstanceConfig(name, fmu, multiple, dict(params))
+        ports = _parse_ports(table.get("ports", {}), f"{where}.ports")
+        instances[name] = InstanceConfig(name, fmu, multiple, dict(params), ports)
 
     # a table "instance.input" = "instance.output" (each input fed once by construction), or a
     # top-level list of "a.y -> b.u" strings / {from, to} tables

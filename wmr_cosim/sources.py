@@ -80,6 +80,10 @@ class Source:
         """Build the source from a scenario table (a ``"type"`` key, if present, is ignored).
 
         Missing or unknown fields raise :class:`ScenarioError` naming ``where`` and the field.
+
+        Args:
+            d: the table, field name -> value (e.g. ``{"time": 1.0, "after": 0.5}``).
+            where: where the table came from, e.g. ``"sources.'motor.v_ref'"``, for messages.
         """
         kwargs = _check_fields(cls, d, where)
         return _relabel(lambda: cls(**kwargs), where)
@@ -133,6 +137,7 @@ class Step(Source):
 
     @classmethod
     def field_summary(cls) -> str:
+        """The fields as written in a scenario file: ``time, after, before=0.0``."""
         return "time, after, before=0.0"
 
 
@@ -238,7 +243,11 @@ class Table(Source):
     def from_csv(cls, path: str | Path, column: str | int, interpolation: str = "linear") -> Table:
         """Read a table from a CSV file with a header row whose first column is time [s].
 
-        ``column`` is a header name, or an integer index into the columns (1 = first after time).
+        Args:
+            path: the CSV file.
+            column: a header name, or an integer index into the columns (1 = first after
+                time).
+            interpolation: ``"linear"`` or ``"hold"``.
         """
         path = Path(path)
         where = f"{path}"
@@ -285,7 +294,13 @@ class Table(Source):
         cls, d: Mapping[str, Any], where: str = "source", base_dir: str | Path | None = None
     ) -> Table:
         """Build from ``times``/``values`` or from ``file``/``column`` (path relative to
-        ``base_dir``), each with an optional ``interpolation``."""
+        ``base_dir``), each with an optional ``interpolation``.
+
+        Args:
+            d: the table, field name -> value.
+            where: where the table came from, for messages.
+            base_dir: folder a relative ``file`` is relative to (None: the current folder).
+        """
         if isinstance(d, Mapping) and "file" in d:
             allowed = {"type", "file", "column", "interpolation"}
             for key in d:
@@ -312,6 +327,7 @@ class Table(Source):
 
     @classmethod
     def field_summary(cls) -> str:
+        """The fields as written in a scenario file (two forms: inline or from a CSV file)."""
         return "times, values, interpolation='linear' (or file, column, interpolation)"
 
 
@@ -342,9 +358,13 @@ def source_from_dict(
 ) -> Source:
     """Build a source from a scenario table with ``d["type"]`` in :data:`SOURCE_TYPES`.
 
-    ``where`` (e.g. ``"scenario.toml: sources.plant.v_ref"``) starts every error message;
-    ``base_dir`` resolves a table's relative ``file``.
-    Raises :class:`ScenarioError` for an unknown type and for missing, extra or ill-typed fields.
+    Args:
+        d: the table, e.g. ``{"type": "step", "time": 1.0, "after": 0.5}``.
+        where: starts every error message, e.g. ``"scenario.toml: sources.plant.v_ref"``.
+        base_dir: folder that a table's relative ``file`` is relative to.
+
+    Raises:
+        ScenarioError: an unknown type, or missing, extra or ill-typed fields.
     """
     if not isinstance(d, Mapping):
         raise ScenarioError(f"expected a table with a 'type' key, got {d!r}", field=where)

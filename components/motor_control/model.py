@@ -21,9 +21,10 @@ so its motor must turn at Omega_ref,drive = n_d v_ref / (r cos(alpha)).
 
 Discrete time at the controller's step h (its communication step): the integral is the
 forward rectangle rule, the reference models use the exact solution for a held input.
-Saturation: the voltage is clipped at +-u_max and the integrator is clamped so that the
-unclipped voltage sits exactly on the limit (anti-windup by integrator clamping): after the
-saturation ends, the loop resumes from the limit instead of unwinding a stored surplus.
+Saturation: the voltage is clipped at +-u_max. Anti-windup: before each step's error is
+integrated, the integral is moved back to where eq. (7) gives the clipped voltage actually
+applied (back-calculation onto the limit, i.e. eq. (7) in incremental form with a clipped
+output). No surplus is stored, so the loop leaves the limit as soon as the error turns.
 """
 
 from __future__ import annotations
@@ -43,42 +44,87 @@ class VelocityLoop:
     omega_initial: float = 0.0
 
     def voltage(self, omega: float, ka: float, kv: float) -> float:
-        """Unclipped control voltage of eq. (7) [V] for the measured shaft speed [rad/s]."""
+        """Unclipped control voltage of eq. (7) [V] for the measured shaft speed [rad/s].
+
+        Args:
+            omega: measured shaft speed Omega [rad/s].
+            ka: acceleration-loop gain [V s/rad].
+            kv: velocity-loop gain [1/s].
+        """
         return ka * (kv * self.integral + self.omega_initial - omega)
 
     def update(
         self, omega_ref: float, omega: float, ka: float, kv: float, u_max: float, h: float
     ) -> None:
-        """Advance the integral over one step h [s] with anti-windup clamping."""
-        self.integral += h * (omega_ref - omega)
+        """Advance the integral over one step h [s] with anti-windup clamping.
+
+        Args:
+            omega_ref: speed reference Omega_ref held over the step [rad/s].
+            omega: measured shaft speed at the start of the step [rad/s].
+            ka: acceleration-loop gain [V s/rad].
+            kv: velocity-loop gain [1/s].
+            u_max: voltage limit [V]; the integral is first moved back so that eq. (7)
+                gives the voltage actually applied (+-u_max when clipped), then integrated.
+            h: the step [s].
+        """
         u = self.voltage(omega, ka, kv)
         if abs(u) > u_max:
-            # clamp the integral so that eq. (7) gives exactly the limit
-            limit = math.copysign(u_max, u)
-            self.integral = (limit / ka - self.omega_initial + omega) / kv
+            # Anti-windup: put the integral where eq. (7) gives the clipped voltage that is
+            # being applied, before adding this step's error. This is eq. (7) in incremental
+            # form, u_next = clip(u) + ka kv h e - ka dOmega: the output stays on the limit
+            # under sustained saturation (whatever speed the next output is computed from)
+            # and leaves it as soon as the error turns.
+            self.integral = (math.copysign(u_max, u) / ka - self.omega_initial + omega) / kv
+        self.integral += h * (omega_ref - omega)
 
 
 def clip(value: float, limit: float) -> float:
-    """Clip to +-limit."""
+    """Clip to +-limit.
+
+    Args:
+        value: the number to clip.
+        limit: the bound, > 0.
+    """
     return limit if value > limit else (-limit if value < -limit else value)
 
 
 def steering_velocity_reference(
     alpha_ref: float, alpha: float, kp: float, gear_steer: float
 ) -> float:
-    """Eq. (10): steering motor speed reference Omega_ref = n kp (alpha_ref - alpha) [rad/s]."""
+    """Eq. (10): steering motor speed reference Omega_ref = n kp (alpha_ref - alpha) [rad/s].
+
+    Args:
+        alpha_ref: steering angle command [rad].
+        alpha: measured steering angle [rad].
+        kp: steering-angle gain [1/s].
+        gear_steer: steering gear ratio n_s.
+    """
     return gear_steer * kp * (alpha_ref - alpha)
 
 
 def drive_velocity_reference(
     v_ref: float, alpha: float, wheel_radius: float, gear_drive: float
 ) -> float:
-    """Drive motor speed [rad/s] that gives speed v_ref [m/s] at R for steering angle alpha."""
+    """Drive motor speed [rad/s] that gives speed v_ref [m/s] at R for steering angle alpha.
+
+    Args:
+        v_ref: speed command for the guide point R [m/s].
+        alpha: steering angle [rad] (the front wheel rolls at v / cos(alpha)).
+        wheel_radius: wheel radius r [m].
+        gear_drive: drive gear ratio n_d.
+    """
     return gear_drive * v_ref / (wheel_radius * math.cos(alpha))
 
 
 def first_order_step(y: float, target: float, rate: float, h: float) -> float:
-    """Exact step of y' = rate (target - y) over h with the target held (eqs. (8), (9))."""
+    """Exact step of y' = rate (target - y) over h with the target held (eqs. (8), (9)).
+
+    Args:
+        y: value at the start of the step.
+        target: the input held over the step.
+        rate: the pole magnitude [1/s] (kv for eq. (8), kp for eq. (9)).
+        h: the step [s].
+    """
     return target + (y - target) * math.exp(-rate * h)
 
 
@@ -87,6 +133,12 @@ def velocity_loop_closed_form(t: float, step: float, kv: float, accel_pole: floa
 
     The closed loop is Omega'' + p Omega' + p kv Omega = p kv Omega_ref with p = b ka, started
     at rest with u(0) = 0. For p -> infinity it tends to eq. (8). Used by tests and docs.
+
+    Args:
+        t: time since the step [s].
+        step: height of the step of Omega_ref [rad/s].
+        kv: velocity-loop gain [1/s].
+        accel_pole: p = b ka [1/s]; must exceed 4 kv (overdamped).
     """
     p = accel_pole
     disc = p * p - 4.0 * p * kv

@@ -20,14 +20,15 @@ PORTS: tuple[Port, ...] = (
         "output",
         "V",
         "drive motor voltage, eq. (7), clipped at voltage_limit",
-        depends_on=("v_ref", "alpha", "omega_drive"),
+        # the references enter eq. (7) only through its integral: no direct feedthrough
+        depends_on=("omega_drive",),
     ),
     Port(
         "u_steer",
         "output",
         "V",
         "steering motor voltage, eq. (7) (+ eq. (10) in steer_mode 0), clipped",
-        depends_on=("alpha_ref", "alpha", "omega_steer", "omega_steer_ref"),
+        depends_on=("omega_steer",),
     ),
     Port("omega_steer_model", "output", "rad/s", "reference model Omega* of eq. (8), steering"),
     Port("omega_drive_model", "output", "rad/s", "reference model Omega* of eq. (8), drive"),

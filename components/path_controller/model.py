@@ -20,12 +20,23 @@ and the control law, eq. (13) with the wheelbase l restored::
 The paper's example is a triple pole at -k: kp = 3k, k1 = 3k^2, k0 = k^3. The law divides by
 v^2, so the speed used in it is bounded below by ``v_min`` (guard near standstill), and the
 command is clipped to +-``alpha_max``.
+
+Large errors: written as ``-k1 (e_y' - e_y'_des)`` with the cross-track rate it asks for,
+``e_y'_des = -(k0 / k1) e_y``, the law (13) demands an approach faster than the vehicle can
+drive once |e_y| > (k1 / k0) v; with the command clipped it then turns in circles for ever
+(1 m off the line at the paper's speed). ``e_y'_des`` is therefore bounded by
+``v sin(approach_angle)``: far from the line the vehicle heads for it at that angle, and near it
+(|e_y| <= (k1 / k0) v sin(approach_angle), 0.43 m in the paper's case) the law is eq. (13)
+unchanged.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+# Largest commanded approach angle to the line [rad] (see the module docstring): 60 degrees.
+APPROACH_ANGLE = math.pi / 3.0
 
 
 @dataclass(frozen=True)
@@ -38,7 +49,11 @@ class PathGains:
 
     @classmethod
     def triple_pole(cls, k: float) -> PathGains:
-        """The paper's choice: all three poles of eq. (12) at -k [1/s]."""
+        """The paper's choice: all three poles of eq. (12) at -k [1/s].
+
+        Args:
+            k: the pole magnitude [1/s], > 0; gives kp = 3k, k1 = 3k^2, k0 = k^3.
+        """
         return cls(kp=3.0 * k, k1=3.0 * k * k, k0=k**3)
 
     def is_stable(self) -> bool:
@@ -47,21 +62,39 @@ class PathGains:
 
 
 def wrap_angle(angle: float) -> float:
-    """Wrap to [-pi, pi)."""
+    """Wrap to [-pi, pi).
+
+    Args:
+        angle: any angle [rad].
+    """
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def line_errors(
     x: float, y: float, theta: float, line_x: float, line_y: float, line_heading: float
 ) -> tuple[float, float, float]:
-    """Eq. (4) for a straight line: (e_x [m], e_y [m], e_theta [rad], wrapped)."""
+    """Eq. (4) for a straight line: (e_x [m], e_y [m], e_theta [rad], wrapped).
+
+    Args:
+        x: x of the guide point R [m].
+        y: y of the guide point R [m].
+        theta: heading of the vehicle [rad].
+        line_x: x of a point on the line [m] (e_x is measured from it).
+        line_y: y of that point [m].
+        line_heading: heading theta_r of the line [rad]; e_y > 0 left of it.
+    """
     c, s = math.cos(line_heading), math.sin(line_heading)
     dx, dy = x - line_x, y - line_y
     return c * dx + s * dy, -s * dx + c * dy, wrap_angle(theta - line_heading)
 
 
 def cross_track_rate(v: float, e_theta: float) -> float:
-    """e_y' = v sin(e_theta) [m/s] (eq. (5) before linearisation)."""
+    """e_y' = v sin(e_theta) [m/s] (eq. (5) before linearisation).
+
+    Args:
+        v: speed of the guide point R [m/s].
+        e_theta: heading error [rad].
+    """
     return v * math.sin(e_theta)
 
 
@@ -73,10 +106,30 @@ def steering_command(
     wheelbase: float,
     v_min: float,
     alpha_max: float,
+    approach_angle: float = APPROACH_ANGLE,
 ) -> float:
-    """Eq. (13) with the wheelbase restored, guarded near standstill and clipped [rad]."""
+    """Eq. (13) with the wheelbase restored, guarded near standstill and clipped [rad].
+
+    The cross-track rate the law asks for, -(k0 / k1) e_y, is bounded by
+    v sin(approach_angle) (v guarded as in the divisor), so that a large e_y makes the vehicle
+    approach the line at that angle instead of circling; for small e_y this is eq. (13).
+
+    Args:
+        e_y: cross-track error [m].
+        e_y_dot: its rate v sin(e_theta) [m/s] (:func:`cross_track_rate`).
+        v: measured speed of R [m/s]; the divisor uses max(|v|, v_min).
+        gains: kp, k1, k0 of eq. (12) (:class:`PathGains`).
+        wheelbase: the vehicle's wheelbase l [m].
+        v_min: speed floor of the divisor [m/s] (standstill guard).
+        alpha_max: the command is clipped at +-alpha_max [rad].
+        approach_angle: largest approach angle to the line asked for [rad].
+    """
     v_eff = max(abs(v), v_min)
-    alpha_ref = wheelbase / (gains.kp * v_eff * v_eff) * (-gains.k1 * e_y_dot - gains.k0 * e_y)
+    pull = gains.k0 * e_y  # k1 times the cross-track rate asked for, -k1 e_y'_des
+    limit = gains.k1 * v_eff * math.sin(approach_angle)
+    if abs(pull) > limit:
+        pull = math.copysign(limit, pull)
+    alpha_ref = wheelbase / (gains.kp * v_eff * v_eff) * (-gains.k1 * e_y_dot - pull)
     return max(-alpha_max, min(alpha_max, alpha_ref))
 
 
@@ -87,6 +140,14 @@ def triple_pole_solution(
 
     e_y(t) = (c0 + c1 t + c2 t^2) exp(-k t), c0 = e_y0, c1 = e_y'0 + k c0,
     c2 = (e_y''0 + 2 k e_y'0 + k^2 c0) / 2.
+
+    Args:
+        t: time since the start [s].
+        k: the pole magnitude [1/s].
+        e_y0: cross-track error at the start [m].
+        e_y_dot0: its rate at the start [m/s].
+        e_y_ddot0: its second derivative at the start [m/s^2], (v^2 / l) tan(alpha0)
+            cos(e_theta0).
     """
     c0 = e_y0
     c1 = e_y_dot0 + k * c0

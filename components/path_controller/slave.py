@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from ..fmi_support import ComponentSlave, Port
@@ -21,8 +22,8 @@ PORTS: tuple[Port, ...] = (
         depends_on=("x", "y", "theta", "v"),
     ),
     Port("v_ref", "output", "m/s", "speed command (v_cruise)"),
-    Port("e_x", "output", "m", "along-track error of eq. (4)", depends_on=_POSE),
-    Port("e_y", "output", "m", "cross-track error of eq. (4), positive left", depends_on=_POSE),
+    Port("e_x", "output", "m", "along-track error of eq. (4)", depends_on=("x", "y")),
+    Port("e_y", "output", "m", "cross-track error of eq. (4), positive left", depends_on=("x", "y")),
     Port(
         "e_theta",
         "output",
@@ -58,6 +59,15 @@ PORTS: tuple[Port, ...] = (
     Port("k0", "parameter", "1/s3", "k0 of eq. (12) (gain_mode 1)", 1.0),
     Port("v_min", "parameter", "m/s", "speed floor in eq. (13) (standstill guard)", 0.05, min=0.0),
     Port("alpha_max", "parameter", "rad", "steering command limit", 0.5, min=0.0, max=1.4),
+    Port(
+        "approach_angle",
+        "parameter",
+        "rad",
+        "largest approach angle to the line commanded for large e_y (eq. (13) near the line)",
+        model.APPROACH_ANGLE,
+        min=0.0,
+        max=math.pi / 2.0,
+    ),
 )
 
 
@@ -82,6 +92,11 @@ class PathController(ComponentSlave):
                 raise ValueError(
                     f"PathController: parameter {name} = {getattr(self, name)!r}: must be > 0"
                 )
+        if not 0.0 < self.approach_angle < math.pi / 2.0:
+            raise ValueError(
+                f"PathController: parameter approach_angle = {self.approach_angle!r}: must be "
+                "between 0 and pi/2 rad (at pi/2 a large offset makes the vehicle circle)"
+            )
         if self.gain_mode == 0:
             if not self.k > 0.0:
                 raise ValueError(f"PathController: parameter k = {self.k!r}: must be > 0")
@@ -104,7 +119,14 @@ class PathController(ComponentSlave):
         )
         e_y_dot = model.cross_track_rate(self.v, e_theta)
         alpha_ref = model.steering_command(
-            e_y, e_y_dot, self.v, self._gains, self.l, self.v_min, self.alpha_max
+            e_y,
+            e_y_dot,
+            self.v,
+            self._gains,
+            self.l,
+            self.v_min,
+            self.alpha_max,
+            self.approach_angle,
         )
         return {
             "alpha_ref": alpha_ref,

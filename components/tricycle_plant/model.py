@@ -93,7 +93,11 @@ class PlantParameters:
     rolling_smoothing: float = 1.0e-2  # m/s, width of the tanh ramp of rolling resistance
 
     def replace(self, **changes: float) -> PlantParameters:
-        """A copy with some fields changed (unknown names raise TypeError)."""
+        """A copy with some fields changed (unknown names raise TypeError).
+
+        Args:
+            **changes: field name -> new value, e.g. ``wheelbase=0.2``.
+        """
         values = asdict(self)
         for name in changes:
             if name not in values:
@@ -158,7 +162,11 @@ class DerivedConstants:
 
 
 def derived_constants(p: PlantParameters) -> DerivedConstants:
-    """Lump the parameters into the constants of the mass matrix (see docs/model.md)."""
+    """Lump the parameters into the constants of the mass matrix (see docs/model.md).
+
+    Args:
+        p: the vehicle's :class:`PlantParameters`.
+    """
     r2 = p.wheel_radius**2
     m_rear = p.mass_platform + 2.0 * p.inertia_wheel_rear / r2
     m_front = p.mass_front + (p.inertia_wheel_front + p.gear_drive**2 * p.inertia_rotor_drive) / r2
@@ -186,6 +194,11 @@ def mass_matrix(
     """Entries (M11, M12, M22) of the symmetric 2x2 inertia matrix M(alpha) of eq. (3).
 
     M11 [kg], M12 [kg m], M22 [kg m^2]. Kinetic energy T = 1/2 [v, alpha_dot] M [v, alpha_dot]^T.
+
+    Args:
+        alpha: steering angle [rad].
+        p: the vehicle's :class:`PlantParameters`.
+        c: its lumped constants, :func:`derived_constants` of ``p``.
     """
     tau = math.tan(alpha) / p.wheelbase  # yaw rate per unit speed, 1/m
     sec2 = 1.0 + math.tan(alpha) ** 2
@@ -201,6 +214,13 @@ def coriolis(
     """Velocity-product terms C(q, q') of eq. (3): (C1 [N], C2 [N m]).
 
     They are exactly the terms that make d/dt(T) = [v, alpha_dot] . Q (no work by constraints).
+
+    Args:
+        alpha: steering angle [rad].
+        v: speed of the guide point R [m/s].
+        alpha_dot: steering rate [rad/s].
+        p: the vehicle's :class:`PlantParameters`.
+        c: its lumped constants, :func:`derived_constants` of ``p``.
     """
     ta = math.tan(alpha)
     sec2 = 1.0 + ta * ta
@@ -217,6 +237,12 @@ def shaft_speeds(
     """Motor shaft speeds (omega_drive, omega_steer) [rad/s].
 
     The front wheel rolls at v / cos(alpha) (it drives, R is the guide point).
+
+    Args:
+        alpha: steering angle [rad].
+        v: speed of the guide point R [m/s].
+        alpha_dot: steering rate [rad/s].
+        p: the vehicle's :class:`PlantParameters`.
     """
     omega_drive = p.gear_drive * v / (p.wheel_radius * math.cos(alpha))
     omega_steer = p.gear_steer * alpha_dot
@@ -224,12 +250,23 @@ def shaft_speeds(
 
 
 def saturate(u: float, limit: float) -> float:
-    """Clip a voltage to +-limit."""
+    """Clip a voltage to +-limit.
+
+    Args:
+        u: the voltage [V].
+        limit: the amplifier limit [V], > 0.
+    """
     return limit if u > limit else (-limit if u < -limit else u)
 
 
 def stop_torque(alpha: float, alpha_dot: float, p: PlantParameters) -> float:
-    """Torque of the steering end stops on the steering axis [N m] (spring-damper in contact)."""
+    """Torque of the steering end stops on the steering axis [N m] (spring-damper in contact).
+
+    Args:
+        alpha: steering angle [rad]; the stops act beyond +-``p.steer_limit``.
+        alpha_dot: steering rate [rad/s].
+        p: the vehicle's :class:`PlantParameters`.
+    """
     over = abs(alpha) - p.steer_limit
     if over <= 0.0:
         return 0.0
@@ -245,6 +282,13 @@ def generalized_forces(
     """Generalized active forces (Q1 [N] along v, Q2 [N m] on alpha) for saturated voltages.
 
     The voltages only enter through the currents (state); they are arguments for symmetry.
+
+    Args:
+        state: the state, 11 values in the order of :data:`STATE_NAMES` (SI units).
+        u_drive: armature voltage of the drive motor [V].
+        u_steer: armature voltage of the steering motor [V].
+        p: the vehicle's :class:`PlantParameters`.
+        c: its lumped constants, :func:`derived_constants` of ``p``.
     """
     alpha, v, alpha_dot = state[IALPHA], state[IV], state[IALPHA_DOT]
     omega_d, omega_s = shaft_speeds(alpha, v, alpha_dot, p)
@@ -276,6 +320,16 @@ def derivatives(
     """Time derivative of the state for armature voltages (u_drive, u_steer) [V].
 
     The voltages are saturated at +-voltage_limit here (amplifier limit).
+
+    Args:
+        state: the state, 11 values in the order of :data:`STATE_NAMES` (SI units).
+        u_drive: armature voltage of the drive motor [V].
+        u_steer: armature voltage of the steering motor [V].
+        p: the vehicle's :class:`PlantParameters`.
+        c: its lumped constants, :func:`derived_constants` of ``p``.
+
+    Returns:
+        The 11 derivatives, in the order of the state.
     """
     x, y, theta, alpha, v, alpha_dot = state[:6]
     ud = saturate(u_drive, p.voltage_limit)
@@ -323,19 +377,40 @@ def initial_state(
     alpha0: float = 0.0,
     v0: float = 0.0,
 ) -> list[float]:
-    """State at rest in the steering (alpha_dot = 0), zero currents, wheel angles zero."""
+    """State at rest in the steering (alpha_dot = 0), zero currents, wheel angles zero.
+
+    Args:
+        p: the vehicle's :class:`PlantParameters`.
+        x0: x of the guide point R [m].
+        y0: y of the guide point R [m].
+        theta0: heading [rad].
+        alpha0: steering angle [rad].
+        v0: speed of R [m/s].
+    """
     return [x0, y0, theta0, alpha0, v0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
 
 
 def kinetic_energy(state: list[float], p: PlantParameters, c: DerivedConstants) -> float:
-    """Kinetic energy T = 1/2 p'^T M p' of the whole vehicle incl. rotors [J]."""
+    """Kinetic energy T = 1/2 p'^T M p' of the whole vehicle incl. rotors [J].
+
+    Args:
+        state: the state, 11 values in the order of :data:`STATE_NAMES` (SI units).
+        p: the vehicle's :class:`PlantParameters`.
+        c: its lumped constants, :func:`derived_constants` of ``p``.
+    """
     m11, m12, m22 = mass_matrix(state[IALPHA], p, c)
     v, ad = state[IV], state[IALPHA_DOT]
     return 0.5 * (m11 * v * v + 2.0 * m12 * v * ad + m22 * ad * ad)
 
 
 def stored_energy(state: list[float], p: PlantParameters, c: DerivedConstants) -> float:
-    """Kinetic + magnetic (1/2 L i^2) + end-stop spring energy [J]."""
+    """Kinetic + magnetic (1/2 L i^2) + end-stop spring energy [J].
+
+    Args:
+        state: the state, 11 values in the order of :data:`STATE_NAMES` (SI units).
+        p: the vehicle's :class:`PlantParameters`.
+        c: its lumped constants, :func:`derived_constants` of ``p``.
+    """
     over = max(abs(state[IALPHA]) - p.steer_limit, 0.0)
     return (
         kinetic_energy(state, p, c)
@@ -352,6 +427,16 @@ def power_balance(
 
     ``electrical_in`` = ``d stored/dt`` + ``copper`` + ``friction`` (+ the end-stop damper),
     where ``friction`` collects viscous, Coulomb and rolling-resistance losses.
+
+    Args:
+        state: the state, 11 values in the order of :data:`STATE_NAMES` (SI units).
+        u_drive: armature voltage of the drive motor [V].
+        u_steer: armature voltage of the steering motor [V].
+        p: the vehicle's :class:`PlantParameters`.
+        c: its lumped constants, :func:`derived_constants` of ``p``.
+
+    Returns:
+        ``{"electrical_in", "copper", "friction", "stop_damper"}`` -> power [W].
     """
     alpha, v, alpha_dot = state[IALPHA], state[IV], state[IALPHA_DOT]
     ud = saturate(u_drive, p.voltage_limit)
@@ -391,6 +476,10 @@ def max_stable_substep(p: PlantParameters, c: DerivedConstants) -> float:
     Sized from the fastest eigenvalues of the model (electrical poles R/L, the end-stop
     contact, the regularised friction slopes): h_sub * |lambda_max| <= 0.25, which keeps
     RK4 (stability limit 2.78) accurate to about 1e-5 relative per substep.
+
+    Args:
+        p: the vehicle's :class:`PlantParameters`.
+        c: its lumped constants, :func:`derived_constants` of ``p``.
     """
     rates = [
         p.resistance_drive / p.inductance_drive,
@@ -412,7 +501,16 @@ def rk4_step(
     p: PlantParameters,
     c: DerivedConstants,
 ) -> list[float]:
-    """One classical Runge-Kutta step of length h [s] with the voltages held (zero-order hold)."""
+    """One classical Runge-Kutta step of length h [s] with the voltages held (zero-order hold).
+
+    Args:
+        state: the state, 11 values in the order of :data:`STATE_NAMES` (SI units).
+        u_drive: armature voltage of the drive motor [V].
+        u_steer: armature voltage of the steering motor [V].
+        h: the step [s].
+        p: the vehicle's :class:`PlantParameters`.
+        c: its lumped constants, :func:`derived_constants` of ``p``.
+    """
     f = derivatives
     k1 = f(state, u_drive, u_steer, p, c)
     s2 = [s + 0.5 * h * k for s, k in zip(state, k1, strict=True)]
@@ -440,6 +538,18 @@ def advance(
 
     The step is split into ``n = ceil(step / max_substep)`` equal RK4 substeps (an integer
     count, so the substep grid is exact).
+
+    Args:
+        state: the state, 11 values in the order of :data:`STATE_NAMES` (SI units).
+        u_drive: armature voltage of the drive motor [V].
+        u_steer: armature voltage of the steering motor [V].
+        step: the communication step [s], any length.
+        p: the vehicle's :class:`PlantParameters`.
+        c: its lumped constants, :func:`derived_constants` of ``p``.
+        max_substep: largest substep [s] (None: :func:`max_stable_substep`).
+
+    Returns:
+        The state at the end of the step.
     """
     h_max = max_substep if max_substep is not None else max_stable_substep(p, c)
     n = max(1, math.ceil(step / h_max - 1e-9))
@@ -450,7 +560,15 @@ def advance(
 
 
 def outputs(state: list[float], p: PlantParameters) -> dict[str, float]:
-    """The plant's output ports from its state (no direct feedthrough from the voltages)."""
+    """The plant's output ports from its state (no direct feedthrough from the voltages).
+
+    Args:
+        state: the state, 11 values in the order of :data:`STATE_NAMES` (SI units).
+        p: the vehicle's :class:`PlantParameters`.
+
+    Returns:
+        Output port name (as in the FMU) -> value, SI units.
+    """
     alpha, v, alpha_dot = state[IALPHA], state[IV], state[IALPHA_DOT]
     omega_d, omega_s = shaft_speeds(alpha, v, alpha_dot, p)
     return {

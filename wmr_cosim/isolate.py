@@ -1,0 +1,355 @@
+"""Run a co-simulation in a child process, so that a misbehaving FMU cannot take the caller down.
+
+An FMU is native code loaded into the process that calls it. One that crashes (a segfault,
+``exit()``) ends that process, and one that hangs in ``fmi2DoStep`` cannot be interrupted
+(pythonfmu FMUs do not even react to Ctrl-C). :func:`run_isolated` therefore runs
+:meth:`CoSimulation.run <wmr_cosim.master.CoSimulation.run>` in a fresh Python interpreter
+(``python -m wmr_cosim.isolate``), and the caller only waits:
+
+- the child writes the results CSV as the run goes (the master's ``output_csv``: rows
+  flushed to ``FILE.partial`` at least every second of wall time);
+- it reports back the :class:`~wmr_cosim.results.Result`, or the exception the run raised
+  (an :class:`~wmr_cosim.errors.FMUError` is re-raised in the caller unchanged);
+- if it dies without reporting (killed by a signal, or exited), or does not finish within
+  ``timeout`` seconds (then it is killed), :class:`IsolatedRunError` says how it ended, the
+  Python stack it was in (from :mod:`faulthandler`: for a pythonfmu FMU this shows the FMU's
+  own code and the extracted FMU, named after the instance), and where the rows computed
+  before are: ``FILE.partial`` is cut after its last complete row and renamed to ``FILE``;
+- the child's temporary folders (the extracted FMUs) are removed in every case, also when the
+  child could not remove them itself.
+
+The co-simulation is sent to the child with :mod:`pickle`: its sources must be picklable (the
+scenario-file sources of :mod:`wmr_cosim.sources` are; a lambda is not).
+"""
+
+from __future__ import annotations
+
+import copy
+import faulthandler
+import logging
+import os
+import pickle
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+import traceback
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from wmr_cosim.errors import WmrCosimError
+from wmr_cosim.results import Result, partial_path
+
+if TYPE_CHECKING:
+    from wmr_cosim.master import CoSimulation
+
+__all__ = ["IsolatedRunError", "run_isolated"]
+
+log = logging.getLogger(__name__)
+
+_STACK_FRAMES = 4  # innermost frames quoted in an IsolatedRunError
+_DUMP_WAIT = 1.0  # s to let the child dump its stack before it is killed
+_FRAME = re.compile(r'^\s*File "(?P<file>[^"]+)", line (?P<line>\d+) in (?P<func>\S+)')
+_EXTRACTED = re.compile(r"wmr_cosim_[^/\\]+[/\\]\d+_(?P<instance>[^/\\]+)[/\\]resources[/\\]")
+
+
+class IsolatedRunError(WmrCosimError):
+    """The child process running the co-simulation crashed, exited or timed out.
+
+    ``returncode`` is the child's exit status (negative: killed by that signal),
+    ``timed_out`` whether the caller stopped it, ``stack`` the innermost Python frames it was
+    in (may be empty), ``result`` the rows saved before (or None), ``csv`` where they are.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        returncode: int | None = None,
+        timed_out: bool = False,
+        stack: list[str] | None = None,
+        csv: Path | None = None,
+    ):
+        self.returncode = returncode
+        self.timed_out = timed_out
+        self.stack = list(stack or [])
+        self.csv = csv
+        super().__init__(message)
+
+
+def _signal_name(number: int) -> str:
+    try:
+        return signal.Signals(number).name
+    except ValueError:
+        return f"signal {number}"
+
+
+def run_isolated(
+    sim: CoSimulation, *, timeout: float | None = None, python: str | None = None
+) -> Result:
+    """Run ``sim`` in a child process and return its :class:`Result`.
+
+    ``timeout`` is the wall-clock limit of the whole run in seconds (None: wait for ever).
+    The scenario is checked here first (nothing is loaded), so that bad input is reported as
+    without isolation. Errors of the run (:class:`~wmr_cosim.errors.FMUError` and the other
+    :class:`~wmr_cosim.errors.WmrCosimError`) are re-raised here, with ``err.result`` read
+    back from ``sim.output_csv`` if there is one; a crash, an exit without a result or a
+    timeout raise :class:`IsolatedRunError`. ``python`` is the interpreter of the child
+    (default: this one).
+    """
+    if timeout is not None and not timeout > 0:
+        raise WmrCosimError(f"--timeout must be a positive number of seconds, got {timeout!r}")
+    sim.check()
+    job = copy.copy(sim)
+    job._md_cache = {}  # read again in the child; keeps the pickle small
+    job._tmpdirs = []
+    job_log_level = logging.getLogger().getEffectiveLevel()
+    try:
+        payload = pickle.dumps({"sim": job, "log_level": job_log_level})
+    except Exception as exc:
+        raise WmrCosimError(
+            f"cannot run the co-simulation in a child process: it is not picklable ({exc}); "
+            "use sources from wmr_cosim.sources or module-level functions instead of lambdas"
+        ) from exc
+
+    root = Path(tempfile.mkdtemp(prefix="wmr_cosim_isolate_"))
+    try:
+        return _supervise(sim, payload, root, timeout, python or sys.executable)
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+
+
+def _supervise(
+    sim: CoSimulation, payload: bytes, root: Path, timeout: float | None, python: str
+) -> Result:
+    job_file, outcome_file, stack_file = root / "job.pkl", root / "outcome.pkl", root / "stack.txt"
+    child_tmp = root / "tmp"  # the child's TMPDIR: its extraction folders die with root
+    child_tmp.mkdir()
+    job_file.write_bytes(payload)
+    env = {**os.environ, "TMPDIR": str(child_tmp), "TEMP": str(child_tmp), "TMP": str(child_tmp)}
+    cmd = [python, "-m", "wmr_cosim.isolate", str(job_file), str(outcome_file), str(stack_file)]
+    started = time.monotonic()
+    proc = subprocess.Popen(cmd, env=env)
+    timed_out = False
+    try:
+        try:
+            proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            timed_out = True
+            _stop(proc, stack_file)
+    except BaseException:  # Ctrl-C (the child got it too and saves its rows) or worse
+        try:
+            proc.wait(timeout=2.0)
+        except subprocess.TimeoutExpired:
+            _stop(proc)
+        _finish_partial(sim.output_csv)
+        raise
+    wall = time.monotonic() - started
+
+    outcome = _read_outcome(outcome_file)
+    if outcome is not None and not timed_out:
+        if outcome["status"] == "ok":
+            return Result(outcome["data"])
+        exc = _rebuild_exception(outcome)
+        if isinstance(exc, WmrCosimError):
+            partial = outcome.get("partial")
+            exc.result = Result(partial) if partial is not None else _read_csv(sim.output_csv)
+        raise exc
+
+    # The child ended without a word: crashed, exited, or was stopped by us.
+    stack = _parse_stack(stack_file)
+    code = proc.returncode
+    if timed_out:
+        what = f"did not finish within the timeout of {timeout:g} s and was killed"
+    elif code is not None and code < 0:
+        what = f"was killed by {_signal_name(-code)} (the process crashed)"
+    else:
+        what = f"exited with status {code} without reporting a result (an FMU called exit?)"
+    message = f"the co-simulation process {what} after {wall:.3g} s of wall time"
+    if stack:
+        message += "; it was in: " + " <- ".join(stack)
+        instance = _instance_in(stack)
+        if instance:
+            message += f" (code of the FMU extracted for instance '{instance}')"
+    csv, rows, t_last = _finish_partial(sim.output_csv)
+    if rows:
+        message += f"; the {rows} rows computed up to t={t_last:.12g} were saved to {csv}"
+    elif sim.output_csv is not None:
+        message += "; no rows had been saved"
+    err = IsolatedRunError(message, returncode=code, timed_out=timed_out, stack=stack, csv=csv)
+    err.result = _read_csv(csv) if rows else None
+    raise err
+
+
+def _stop(proc: subprocess.Popen, stack_file: Path | None = None) -> None:
+    """Kill the child (ours, by its pid); first ask it to dump its Python stack."""
+    if stack_file is not None and hasattr(signal, "SIGUSR1") and proc.poll() is None:
+        try:
+            proc.send_signal(signal.SIGUSR1)
+        except OSError:
+            pass
+        else:  # faulthandler writes the dump at once, from the signal handler
+            deadline = time.monotonic() + _DUMP_WAIT
+            size = -1
+            while time.monotonic() < deadline and proc.poll() is None:
+                time.sleep(0.05)
+                now = stack_file.stat().st_size if stack_file.exists() else 0
+                if now and now == size:
+                    break
+                size = now
+    if proc.poll() is None:
+        proc.kill()
+    proc.wait()
+
+
+def _read_outcome(path: Path) -> dict[str, Any] | None:
+    try:
+        with path.open("rb") as fh:
+            return pickle.load(fh)
+    except FileNotFoundError:
+        return None
+    except Exception as exc:  # a half-written or unreadable outcome: treat as no outcome
+        log.warning("could not read the child's outcome %s: %s", path, exc)
+        return None
+
+
+def _rebuild_exception(outcome: dict[str, Any]) -> BaseException:
+    exc: BaseException | None = None
+    if outcome.get("exception") is not None:
+        try:
+            exc = pickle.loads(outcome["exception"])
+        except Exception:
+            exc = None
+    if exc is None:
+        exc = WmrCosimError(f"{outcome.get('type', 'error')}: {outcome.get('message', '')}")
+    if not isinstance(exc, WmrCosimError) and outcome.get("traceback"):
+        exc.add_note("in the co-simulation process:\n" + outcome["traceback"].rstrip())
+    return exc
+
+
+def _parse_stack(path: Path) -> list[str]:
+    """Innermost frames of the main thread in a faulthandler dump, as 'func (file:line)'.
+
+    The main thread is the one that runs ``_child_main`` (a progress bar adds a thread).
+    """
+    try:
+        text = path.read_text(errors="replace")
+    except OSError:
+        return []
+    threads: list[list[tuple[str, str]]] = []
+    for line in text.splitlines():
+        if "most recent call first" in line:
+            threads.append([])
+            continue
+        match = _FRAME.match(line)
+        if threads and match:
+            where = f"{match['func']} ({match['file']}:{match['line']})"
+            threads[-1].append((match["func"], where))
+    for frames in threads:
+        if any(func == "_child_main" for func, _ in frames):
+            return [text for _, text in frames[:_STACK_FRAMES]]
+    return [text for _, text in threads[0][:_STACK_FRAMES]] if threads else []
+
+
+def _instance_in(stack: list[str]) -> str | None:
+    for frame in stack:
+        match = _EXTRACTED.search(frame)
+        if match:
+            return match["instance"]
+    return None
+
+
+def _finish_partial(output_csv: Path | None) -> tuple[Path | None, int, float]:
+    """Turn the child's ``FILE.partial`` into ``FILE``: (path, data rows, last time).
+
+    The last line is dropped if the child died in the middle of writing it. With no data
+    rows the partial file is removed and an older ``FILE`` is left as it was.
+    """
+    if output_csv is None:
+        return None, 0, 0.0
+    partial = partial_path(Path(output_csv))
+    try:
+        data = partial.read_bytes()
+    except FileNotFoundError:
+        return None, 0, 0.0
+    end = data.rfind(b"\n") + 1
+    lines = data[:end].splitlines()
+    rows = len(lines) - 1
+    if rows < 1:
+        partial.unlink(missing_ok=True)
+        return None, 0, 0.0
+    if end != len(data):
+        with partial.open("r+b") as fh:
+            fh.truncate(end)
+    os.replace(partial, output_csv)
+    try:
+        t_last = float(lines[-1].split(b",", 1)[0])
+    except ValueError:
+        t_last = float("nan")
+    return Path(output_csv), rows, t_last
+
+
+def _read_csv(path: Path | None) -> Result | None:
+    if path is None or not Path(path).is_file():
+        return None
+    try:
+        return Result.from_csv(path)
+    except WmrCosimError as exc:
+        log.warning("could not read back the partial results: %s", exc)
+        return None
+
+
+# --------------------------------------------------------------------------------------------
+# The child.
+
+
+def _write_outcome(path: Path, outcome: dict[str, Any]) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with tmp.open("wb") as fh:
+        pickle.dump(outcome, fh)
+    os.replace(tmp, path)
+
+
+def _child_main(argv: list[str]) -> int:
+    """``python -m wmr_cosim.isolate JOB OUTCOME STACK``: run the pickled co-simulation."""
+    job_file, outcome_file, stack_file = (Path(a) for a in argv)
+    stack_fh = stack_file.open("w")
+    faulthandler.enable(file=stack_fh, all_threads=True)  # segfault, abort, ...
+    if hasattr(signal, "SIGUSR1"):  # the parent's request before it kills us on a timeout
+        faulthandler.register(signal.SIGUSR1, file=stack_fh, all_threads=True, chain=False)
+    job = pickle.loads(job_file.read_bytes())
+    logging.basicConfig(
+        level=job["log_level"], format="%(name)s: %(levelname)s: %(message)s", stream=sys.stderr
+    )
+    sim = job["sim"]
+    try:
+        with sim:
+            result = sim.run()
+    except BaseException as exc:  # report everything, KeyboardInterrupt included
+        try:
+            blob: bytes | None = pickle.dumps(exc)
+            pickle.loads(blob)
+        except Exception:
+            blob = None
+        partial = getattr(exc, "result", None)
+        _write_outcome(
+            outcome_file,
+            {
+                "status": "error",
+                "partial": partial.data if isinstance(partial, Result) else None,
+                "exception": blob,
+                "type": type(exc).__name__,
+                "message": str(exc),
+                "traceback": "".join(traceback.format_exception(exc)),
+            },
+        )
+        return 2 if isinstance(exc, WmrCosimError) else 1
+    _write_outcome(outcome_file, {"status": "ok", "data": result.data})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(_child_main(sys.argv[1:]))
