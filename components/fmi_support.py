@@ -9,7 +9,8 @@ not a registered variable, as JSON-serialisable data). This base class then
 - computes outputs lazily, so an output with direct feedthrough reflects inputs set at the
   current communication point (FMI 2.0 allows get-after-set before the next doStep);
 - rejects NaN/infinite inputs and non-physical parameters with an exception whose message
-  names the variable (pythonfmu turns it into an fmi2Fatal status plus a log message);
+  names the variable (pythonfmu turns it into an fmi2Fatal status plus a log message), and
+  likewise an output that is not finite after a step (never handed on as NaN);
 - saves and restores the *whole* state (registered variables and internal state) for
   fmi2GetFMUstate/SetFMUstate and their serialisation.
 
@@ -30,7 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Initial
 
 
@@ -39,18 +40,20 @@ class Port:
     """One FMI variable of a component.
 
     ``depends_on`` (outputs only): the inputs with direct feedthrough to this output within a
-    communication point; ``()`` means none.
+    communication point; ``()`` means none. ``string``: a String variable (parameters only,
+    e.g. a file name; ``start`` is then a str and the finiteness checks skip it).
     """
 
     name: str
     causality: str  # "input", "output" or "parameter"
     unit: str  # SI unit ("1" for dimensionless, "" for none)
     description: str
-    start: float = 0.0
+    start: float | str = 0.0
     min: float | None = None
     max: float | None = None
     integer: bool = False
     depends_on: tuple[str, ...] = ()
+    string: bool = False
 
 
 _CAUSALITY = {
@@ -113,7 +116,7 @@ class ComponentSlave(Fmi2Slave):
 
     # -- registration -------------------------------------------------------------------
     def _register(self, port: Port) -> None:
-        kind = Integer if port.integer else Real
+        kind = String if port.string else (Integer if port.integer else Real)
         if port.causality == "output":
             self.register_variable(
                 kind(
@@ -131,7 +134,11 @@ class ComponentSlave(Fmi2Slave):
         variability = (
             Fmi2Variability.fixed
             if port.causality == "parameter"
-            else (Fmi2Variability.discrete if port.integer else Fmi2Variability.continuous)
+            else (
+                Fmi2Variability.discrete
+                if port.integer or port.string
+                else Fmi2Variability.continuous
+            )
         )
 
         def setter(value: Any, name: str = port.name) -> None:
@@ -153,6 +160,13 @@ class ComponentSlave(Fmi2Slave):
 
     def _output(self, name: str) -> float:
         if self._output_cache is None:
+            if not self._initialized:
+                # initialization mode: outputs follow the start values and parameters set so
+                # far (hosts such as libcosim propagate values in this mode)
+                try:
+                    self._setup()
+                except ValueError:
+                    pass  # a half-set parameter combination; it is checked on exit
             self._output_cache = self._compute_outputs()
         return self._output_cache[name]
 
@@ -187,13 +201,22 @@ class ComponentSlave(Fmi2Slave):
             raise ValueError(f"communication step size {step_size!r}: must be > 0 and finite")
         self._check_finite(self._inputs)
         self._step(current_time, step_size)
-        self._output_cache = None
+        # Outputs are computed here once (the getters then use the cache) and checked: a state
+        # that overflowed is reported, naming the output, instead of handed on as NaN.
+        self._output_cache = outputs = self._compute_outputs()
+        for name, value in outputs.items():
+            if not math.isfinite(value):
+                self._output_cache = None
+                raise ValueError(
+                    f"{self.modelName}: output {name} = {value!r} is not finite after the step "
+                    f"from t = {current_time!r} s (step size {step_size!r} s)"
+                )
         return True
 
     def _check_finite(self, names: tuple[str, ...]) -> None:
         for name in names:
             value = getattr(self, name)
-            if not math.isfinite(value):
+            if not isinstance(value, str) and not math.isfinite(value):
                 raise ValueError(f"{self.modelName}: variable {name} = {value!r} is not finite")
 
     # Whole-state save/restore: registered inputs/parameters plus the internal state. The

@@ -201,30 +201,33 @@ def _doc(item: Item) -> str:
     return doc
 
 
-def problems() -> list[str]:
-    """Missing docstrings, undocumented parameters and stale ``Args:`` entries."""
+def check(item: Item) -> list[str]:
+    """What is wrong with one item's docstring: missing, undocumented or stale parameters."""
+    if item.kind == "data":
+        return []
+    doc = _doc(item)
+    if not doc.strip():
+        return [f"{item.qualname}: no docstring"]
     found = []
-    for item in items():
-        if item.kind == "data":
-            continue
-        doc = _doc(item)
-        if not doc.strip():
-            found.append(f"{item.qualname}: no docstring")
-            continue
-        need = parameters(item)
-        have = documented(doc)
-        if item.kind == "class" and _own_init(item.obj) is not None:
-            # Args may sit in the class docstring or in that of __init__
-            have.update(documented(inspect.cleandoc(item.obj.__init__.__doc__ or "")))
-        for name in need:
-            if name not in have:
-                found.append(f"{item.qualname}: parameter '{name}' is not documented under Args:")
-            elif not have[name]:
-                found.append(f"{item.qualname}: parameter '{name}' has an empty description")
-        for name in have:
-            if name not in need:
-                found.append(f"{item.qualname}: Args: lists '{name}', which is not a parameter")
+    need = parameters(item)
+    have = documented(doc)
+    if item.kind == "class" and _own_init(item.obj) is not None:
+        # Args may sit in the class docstring or in that of __init__
+        have.update(documented(inspect.cleandoc(item.obj.__init__.__doc__ or "")))
+    for name in need:
+        if name not in have:
+            found.append(f"{item.qualname}: parameter '{name}' is not documented under Args:")
+        elif not have[name]:
+            found.append(f"{item.qualname}: parameter '{name}' has an empty description")
+    for name in have:
+        if name not in need:
+            found.append(f"{item.qualname}: Args: lists '{name}', which is not a parameter")
     return found
+
+
+def problems() -> list[str]:
+    """Missing docstrings, undocumented parameters and stale ``Args:`` entries, all items."""
+    return [problem for item in items() for problem in check(item)]
 
 
 # --- rendering --------------------------------------------------------------------------------

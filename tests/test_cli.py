@@ -77,9 +77,11 @@ def test_info_shows_execution_order():
 
 
 def test_validate_is_clean():
+    from wmr_cosim.build import COMPONENTS
+
     proc = cli("validate")
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert proc.stdout.count("no problems found") == 3
+    assert proc.stdout.count("no problems found") == len(COMPONENTS) >= 3
 
 
 def test_monolithic_run(tmp_path):

@@ -38,10 +38,13 @@ python-control's ``params`` for parameter values):
 | ``progress`` | on unless ``--quiet`` | - | - |
 | ``fmu_logging`` | ``--log-level`` | - | ``debug_logging`` |
 | ``monolithic`` | ``--monolithic`` | - | - |
+| ``isolate`` | ``--isolate`` | - | - |
+| ``timeout`` | ``--timeout S`` | - | ``timeout`` |
 
 Swapping an FMU (``swap={"path": "MyController.fmu"}``) replaces the FMU of an instance and
 keeps everything else: its connections, step multiple and the parameter values the scenario
-sets for it. A value the new FMU has no variable for is rejected when the run is checked,
+sets for it (a ``ports`` table, which adapts names to one FMU, is replaced by the one given
+with the swap, if any). A value the new FMU has no variable for is rejected when the run is checked,
 with the instance, the variable and close matches named; remove it with ``None`` in
 ``params`` (``params={"path.k": None}``: the FMU's own start value applies) and set the new
 FMU's parameters in ``params`` as usual.
@@ -61,6 +64,7 @@ The components' equations are plain Python functions (no FMI, no build), importa
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import importlib
 import math
@@ -73,7 +77,14 @@ import numpy as np
 
 from .errors import ConnectionSpecError, FMULoadError, ScenarioError, WmrCosimError
 from .results import Result
-from .scenario import _PLOT_KINDS, ALGORITHMS, COMPONENT_NAMES, Scenario, load_scenario
+from .scenario import (
+    _PLOT_KINDS,
+    ALGORITHMS,
+    COMPONENT_NAMES,
+    InstanceConfig,
+    Scenario,
+    load_scenario,
+)
 from .sources import Constant, Source, Table, source_from_dict
 
 __all__ = [
@@ -124,15 +135,19 @@ class SimulationResult(Result):
         self.wall_time = wall_time
 
     def __repr__(self) -> str:
-        inner = super().__repr__()[len("Result(") : -1]
         name = self.scenario.name if self.scenario is not None else None
-        return f"SimulationResult({inner}, scenario {name!r})"
+        span = f", t={float(self.time[0])!r}..{float(self.time[-1])!r}" if len(self) else ""
+        return (
+            f"SimulationResult({len(self)} rows{span}, {len(self.variables)} variables, "
+            f"scenario {name!r})"
+        )
 
 
 def load(path: str | Path) -> Scenario:
-    """Read and check a scenario file: TOML (``.toml``) or SSP (``.ssp``).
+    """Read and check a scenario file: TOML (``.toml``) or SSP 1.0 (``.ssp``, ``.ssd``).
 
-    SSP files are read by ``wmr_cosim.ssp.load_ssp`` (imported only when needed).
+    SSP files are read by :func:`wmr_cosim.ssp.load_ssp` (imported only when needed): the
+    FMUs of an archive are extracted to a temporary folder removed when the process exits.
 
     Args:
         path: the scenario file; relative FMU paths in it are relative to its folder.
@@ -143,13 +158,13 @@ def load(path: str | Path) -> Scenario:
     Raises:
         ScenarioError: the file cannot be read, has a syntax error, an unknown field or an
             impossible value (the message names the file and the field), or its suffix is
-            neither ``.toml`` nor ``.ssp``.
+            none of ``.toml``, ``.ssp``, ``.ssd``.
     """
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix == ".toml":
         return load_scenario(path)
-    if suffix == ".ssp":
+    if suffix in (".ssp", ".ssd"):
         try:
             ssp = importlib.import_module("wmr_cosim.ssp")
         except ModuleNotFoundError as err:
@@ -160,13 +175,10 @@ def load(path: str | Path) -> Scenario:
                 "does not have",
                 file=path,
             ) from None
-        loader = getattr(ssp, "load_ssp", None)
-        if loader is None:
-            raise ScenarioError("wmr_cosim.ssp has no load_ssp(path) function", file=path)
-        return loader(path)
+        return ssp.load_ssp(path)
     raise ScenarioError(
         f"unknown scenario file type {path.suffix or '(no suffix)'!r}; expected a .toml "
-        "scenario or an .ssp file",
+        "scenario or an SSP file (.ssp, .ssd)",
         file=path,
     )
 
@@ -289,6 +301,45 @@ def _check_time_grid(s: Scenario) -> None:
         )
 
 
+def _swap(inst: InstanceConfig, fmu: Any, where: str) -> None:
+    """Point ``inst`` at another FMU (a component name, a path, or a table with ports)."""
+    ports = None
+    if isinstance(fmu, Mapping):
+        unknown = sorted(set(fmu) - {"fmu", "ports"})
+        if "fmu" not in fmu or unknown:
+            raise ScenarioError(
+                "expected a table {'fmu': path, 'ports': {scenario_name: fmu_variable}}"
+                + (f"; unknown keys {unknown}" if unknown else "; 'fmu' is missing"),
+                field=where,
+            )
+        ports = fmu.get("ports", {})
+        if not isinstance(ports, Mapping) or not all(
+            isinstance(k, str) and isinstance(v, str) for k, v in ports.items()
+        ):
+            raise ScenarioError(
+                f"ports: expected {{scenario_name: fmu_variable}} strings, got {ports!r}",
+                field=where,
+            )
+        fmu = fmu["fmu"]
+    if isinstance(fmu, str) and fmu in COMPONENT_NAMES:
+        inst.fmu = fmu
+    elif isinstance(fmu, str | Path) and str(fmu).endswith(".fmu"):
+        path = Path(fmu).expanduser().resolve()
+        if not path.is_file():
+            raise FMULoadError(f"FMU for instance '{inst.name}' ({where}) not found", path=path)
+        inst.fmu = str(path)
+    else:
+        raise ScenarioError(
+            f"expected a path to a .fmu file or one of {COMPONENT_NAMES}, got {fmu!r}",
+            field=where,
+        )
+    # a ports table adapts names to one particular FMU: the old FMU's does not carry over
+    if hasattr(inst, "ports"):
+        inst.ports = dict(ports or {})
+    elif ports:
+        raise ScenarioError("this version has no port mapping (InstanceConfig.ports)", field=where)
+
+
 def configure(
     scenario: Scenario | str | Path,
     *,
@@ -321,10 +372,12 @@ def configure(
             NumPy structured array with a field ``"time"`` and one field per
             ``"instance.input"`` (interpolated linearly).
         swap: ``{"instance": fmu}``: run another FMU for an instance; ``fmu`` is a path to
-            a ``.fmu`` file (relative to the current folder) or one of the component names
-            ``"TricyclePlant"``, ``"MotorControl"``, ``"PathController"``. Connections,
-            step multiple and parameter values of the instance are kept (see the module
-            documentation).
+            a ``.fmu`` file (relative to the current folder), the name of one of the
+            project's components (``"PathController"``, ...), or a table
+            ``{"fmu": path, "ports": {scenario_name: fmu_variable}}`` for an FMU whose
+            variables are named differently (as ``ports`` in a scenario file).
+            Connections, step multiple and parameter values of the instance are kept, a
+            ports table of the old FMU is not (see the module documentation).
         start_time: start of the run [s] (scenario: ``start_time``).
         stop_time: end of the run [s] (scenario: ``stop_time``).
         step_size: base communication step [s] (scenario: ``base_step``).
@@ -342,26 +395,13 @@ def configure(
             does not fit the grid; the message names the keyword and the entry.
     """
     s = _as_scenario(scenario)
-    instances = {name: dataclasses.replace(inst) for name, inst in s.instances.items()}
-    for inst in instances.values():
-        inst.parameters = dict(inst.parameters)
+    instances = {name: copy.deepcopy(inst) for name, inst in s.instances.items()}
 
     for name, fmu in (swap or {}).items():
         where = f"swap[{name!r}]"
         if name not in instances:
             raise ScenarioError(f"unknown instance; instances are {sorted(instances)}", field=where)
-        if isinstance(fmu, str) and fmu in COMPONENT_NAMES:
-            instances[name].fmu = fmu
-            continue
-        if not isinstance(fmu, str | Path) or not str(fmu).endswith(".fmu"):
-            raise ScenarioError(
-                f"expected a path to a .fmu file or one of {COMPONENT_NAMES}, got {fmu!r}",
-                field=where,
-            )
-        path = Path(fmu).expanduser().resolve()
-        if not path.is_file():
-            raise FMULoadError(f"FMU for instance '{name}' ({where}) not found", path=path)
-        instances[name].fmu = str(path)
+        _swap(instances[name], fmu, where)
 
     for key, value in (params or {}).items():
         where = f"params[{key!r}]"
@@ -416,7 +456,8 @@ def build_fmus(
 
     Args:
         names: component names (``"TricyclePlant"``, ``"MotorControl"``,
-            ``"PathController"``); None builds all three.
+            ``"PathController"``, ...: the keys of ``wmr_cosim.build.COMPONENTS``); None
+            builds all.
         dest: output folder; None: ``$WMR_COSIM_FMU_DIR``, else ``fmus/`` of the checkout.
         force: rebuild even if up to date.
 
@@ -457,8 +498,8 @@ def _check_monolithic(s: Scenario) -> None:
         "PathController": PATH_PORTS,
     }
     for inst in s.instances.values():
-        if inst.component is None:
-            continue  # run_monolithic names it
+        if inst.component not in ports:
+            continue  # not supported by run_monolithic, which says so
         settable = [p.name for p in ports[inst.component] if p.causality != "output"]
         for var in inst.parameters:
             if var not in settable:
@@ -499,6 +540,8 @@ def simulate(
     progress: bool = False,
     fmu_logging: str = "warning",
     monolithic: bool = False,
+    isolate: bool = False,
+    timeout: float | None = None,
     fmu_dir: str | Path | None = None,
 ) -> SimulationResult:
     """Run a scenario (co-simulation of its FMUs, or the monolithic reference).
@@ -528,6 +571,10 @@ def simulate(
         monolithic: run the monolithic reference instead (the same equations as one ODE,
             without FMI, scipy DOP853 at rtol 1e-10); only the project's components in the
             standard wiring. ``algorithm``, ``progress`` and ``fmu_logging`` do not apply.
+        isolate: run the co-simulation in a child process (:mod:`wmr_cosim.isolate`), so
+            that an FMU that crashes or hangs cannot take this process down; it is reported
+            as ``IsolatedRunError`` with the rows computed before.
+        timeout: wall-clock limit of the run [s]; implies ``isolate``.
         fmu_dir: where the component FMUs are built and read (None: ``$WMR_COSIM_FMU_DIR``,
             else ``fmus/`` of the checkout).
 
@@ -539,6 +586,8 @@ def simulate(
         ConnectionSpecError: a bad connection, input or recorded name.
         FMULoadError: an FMU that is missing, unreadable or not FMI 2.0 co-simulation.
         FMUError: an FMU failed during the run; ``err.result`` has the rows up to then.
+        IsolatedRunError: with ``isolate`` or ``timeout``: the child process crashed, exited
+            or ran out of time.
         WmrCosimError: a component FMU could not be built, or the monolithic reference
             failed.
     """
@@ -556,6 +605,12 @@ def simulate(
     )
     fmu_dir = Path(fmu_dir) if fmu_dir is not None else None
     started = _time.perf_counter()
+    if monolithic and (isolate or timeout is not None):
+        raise ScenarioError(
+            "the monolithic reference runs in this process; isolate and timeout apply to "
+            "co-simulations only",
+            field="monolithic",
+        )
     if monolithic:
         from .monolithic import run_monolithic
 
@@ -581,7 +636,12 @@ def simulate(
         )
         try:
             with sim:
-                raw = sim.run()
+                if isolate or timeout is not None:
+                    from .isolate import run_isolated
+
+                    raw = run_isolated(sim, timeout=timeout)
+                else:
+                    raw = sim.run()
         except WmrCosimError as err:
             if err.result is not None and not isinstance(err.result, SimulationResult):
                 err.result = SimulationResult(err.result.data, s)

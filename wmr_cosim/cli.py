@@ -23,6 +23,8 @@ FEATURE_COMMANDS = (
     "wmr_cosim.design",
     "wmr_cosim.ssp",
     "wmr_cosim.hostenv",
+    "wmr_cosim.compare",
+    "wmr_cosim.sweep",
 )
 
 
@@ -49,15 +51,9 @@ def _print(args: argparse.Namespace, text: str) -> None:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from . import robot
-    from .scenario import load_scenario, parse_override
+    from .scenario import load, parse_override
 
-    path = Path(args.scenario or default_scenario())
-    if path.suffix.lower() in (".ssp", ".ssd"):  # an SSP 1.0 system (wmr_cosim.ssp)
-        from .ssp import load_ssp
-
-        scenario = load_ssp(path)
-    else:
-        scenario = load_scenario(path)
+    scenario = load(args.scenario or default_scenario())  # TOML, or SSP by suffix
     scenario = scenario.with_overrides(dict(parse_override(s) for s in args.set))
     out_dir = Path(args.out or Path("results") / scenario.name)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -107,9 +103,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
-    from .scenario import load_scenario
+    from .scenario import load
 
-    scenario = load_scenario(args.scenario or default_scenario())
+    scenario = load(args.scenario or default_scenario())
     sim = scenario.cosimulation()
     with sim:
         sim.check()
@@ -175,7 +171,7 @@ def make_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_build)
 
     p = sub.add_parser("run", help="run a scenario (default: the paper's Fig. 4)")
-    p.add_argument("scenario", nargs="?", type=Path, help="scenario TOML file")
+    p.add_argument("scenario", nargs="?", type=Path, help="scenario TOML file or SSP archive")
     p.add_argument("--out", type=Path, help="output folder (default: results/<scenario name>)")
     p.add_argument(
         "--set",
@@ -215,7 +211,7 @@ def make_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("info", help="instances, connections, execution order, step sizes")
-    p.add_argument("scenario", nargs="?", type=Path, help="scenario TOML file")
+    p.add_argument("scenario", nargs="?", type=Path, help="scenario TOML file or SSP archive")
     p.set_defaults(func=_cmd_info)
 
     p = sub.add_parser("validate", help="fmpy validate over the FMUs (default: ours)")

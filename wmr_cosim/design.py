@@ -31,6 +31,7 @@ the linearization always uses the X axis as the line.
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import math
 import re
@@ -41,7 +42,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.linalg import expm
 from scipy.optimize import linear_sum_assignment, root
 
 from wmr_components.motor_control import model as motor_model
@@ -51,36 +51,47 @@ from wmr_components.path_controller.slave import PORTS as PATH_PORTS
 from wmr_components.tricycle_plant import model as plant_model
 from wmr_components.tricycle_plant.slave import PORTS as PLANT_PORTS
 
+from . import graph
 from .errors import ScenarioError, WmrCosimError
 from .scenario import Scenario, load_scenario
 
 __all__ = [
     "DEFAULT_SEPARATION",
     "DEFAULT_TOLERANCE",
+    "DRIVE_STATES",
+    "GS_ORDER",
+    "STATE_NAMES",
     "DesignCheck",
     "DesignError",
+    "DesignReport",
     "Gains",
+    "Linearization",
     "LoopSetup",
     "MotorModel",
+    "OperatingPoint",
     "Pole",
     "SampledLoop",
+    "StepLimit",
     "add_subcommand",
     "check_design",
     "closed_loop_matrix",
+    "closed_loop_rhs",
+    "closed_loop_targets",
     "design_gains",
+    "drive_share",
     "equilibrium",
+    "format_report",
+    "linearize_components",
     "loop_setup",
     "motor_models",
+    "plant_parameters",
+    "plot_design",
     "reference_poles",
+    "run_design",
     "sampled_loop",
     "spectral_radius",
     "step_limit",
     "step_limits",
-    "run_design",
-    "format_report",
-    "plot_design",
-    "DesignReport",
-    "StepLimit",
     "without_coulomb",
     "write_scenario",
 ]
@@ -110,9 +121,8 @@ _PLANT_KEEP = (
     plant_model.II_DRIVE,
     plant_model.II_STEER,
 )
-# The Gauss-Seidel order the master derives for the standard wiring (wmr_cosim.graph): the
-# plant has no direct feedthrough, the path controller's alpha_ref depends on the plant's
-# outputs, and the motor's voltages on both.
+# The Gauss-Seidel order the master derives for the standard wiring (wmr_cosim.graph; the
+# setup computes it from the components' declared output dependencies, see _gs_order).
 GS_ORDER: tuple[str, ...] = ("plant", "path", "motor")
 
 
@@ -139,11 +149,19 @@ class MotorModel:
     electrical_pole: float  # 1/s, R / L of the armature
 
     def accel_pole(self, ka: float) -> float:
-        """Acceleration-loop pole b ka + a [1/s] of eq. (7) for the gain ka [V s/rad]."""
+        """Acceleration-loop pole b ka + a [1/s] of eq. (7) for the gain ka [V s/rad].
+
+        Args:
+            ka: acceleration-loop gain [V s/rad].
+        """
         return self.accel_per_volt * ka + self.damping
 
     def ka_for(self, pole: float) -> float:
-        """The ka [V s/rad] that puts this motor's acceleration-loop pole at ``pole`` [1/s]."""
+        """The ka [V s/rad] that puts this motor's acceleration-loop pole at ``pole`` [1/s].
+
+        Args:
+            pole: the wanted pole magnitude [1/s].
+        """
         return (pole - self.damping) / self.accel_per_volt
 
 
@@ -154,6 +172,9 @@ def motor_models(p: plant_model.PlantParameters) -> tuple[MotorModel, MotorModel
     Steering: J = I_f + n_s^2 J_s. The torque constant equals the back-EMF constant (SI).
     Coulomb friction and rolling resistance are left out: their regularised slopes are a
     numerical device (the check below shows what they do at the operating point).
+
+    Args:
+        p: the plant parameters.
     """
     c = plant_model.derived_constants(p)
     m11, _, _ = plant_model.mass_matrix(0.0, p, c)
@@ -197,6 +218,11 @@ def design_gains(
 
     kp = 3k, k1 = 3k^2, k0 = k^3 (eq. (12)); kv = N kp (eq. (8) N times faster than eq. (9));
     ka such that the slower motor's acceleration-loop pole b ka + a is N kv.
+
+    Args:
+        p: the plant parameters (the motors' constants come from them).
+        k: the path pole [1/s], > 0: eq. (12) gets a triple pole at -k.
+        separation: N > 1: each loop N times faster than the one around it.
     """
     if not (math.isfinite(k) and k > 0.0):
         raise DesignError(f"--k {k!r}: the path pole must be a positive number [1/s]")
@@ -235,6 +261,10 @@ def reference_poles(gains: Gains, motors: Sequence[MotorModel]) -> dict[str, lis
     eq. (11) in place of eq. (9), the roots of s^4 + kv s^3 + kv kp s^2 + kv k1 s + kv k0
     (what a finite kv does to the path poles); ``"armature"``: -R/L of each motor (the
     plant's fastest poles, which eq. (7)'s design neglects).
+
+    Args:
+        gains: the gains (designed or a scenario's).
+        motors: the drive and steering motors (:func:`motor_models`).
     """
     eq11 = np.roots([1.0, gains.kv, gains.kv * gains.kp])
     if gains.k is not None:
@@ -274,6 +304,10 @@ def closed_loop_targets(gains: Gains, motors: Sequence[MotorModel]) -> list[Pole
     Path eq. (12) (three), a velocity loop eq. (8) per motor, an acceleration loop eq. (7)
     per motor, an armature pole R/L per motor. Eqs. (9) and (11) are not among them: inside
     the path loop the steering-angle loop is the kp term of eq. (12).
+
+    Args:
+        gains: the gains.
+        motors: the drive and steering motors.
     """
     ref = reference_poles(gains, motors)
     velocity = [Pole(complex(-gains.kv), "velocity", f"eq. (8) {m.name}", m.name) for m in motors]
@@ -299,6 +333,7 @@ class LoopSetup:
     multiples: dict[str, int]  # role -> step_multiple
     base_step: float  # s
     algorithm: str
+    order: tuple[str, ...] = GS_ORDER  # roles in the master's Gauss-Seidel order
 
     @property
     def gains(self) -> Gains:
@@ -317,7 +352,11 @@ class LoopSetup:
         return path_model.PathGains(g.kp, g.k1, g.k0)
 
     def with_gains(self, gains: Gains) -> LoopSetup:
-        """A copy with the motor's ka, kv, kp and the path's gains set from ``gains``."""
+        """A copy with the motor's ka, kv, kp and the path's gains set from ``gains``.
+
+        Args:
+            gains: the gains to use.
+        """
         motor = {**self.motor, "ka": gains.ka, "kv": gains.kv, "kp": gains.kp}
         path = dict(self.path)
         if gains.k is not None and int(path["gain_mode"]) == 0:
@@ -327,7 +366,11 @@ class LoopSetup:
         return replace(self, motor=motor, path=path)
 
     def parameter_changes(self, gains: Gains) -> dict[str, dict[str, float | int]]:
-        """Instance name -> parameters to set in the scenario so that it uses ``gains``."""
+        """Instance name -> parameters to set in the scenario so that it uses ``gains``.
+
+        Args:
+            gains: the gains to write.
+        """
         motor = {"ka": gains.ka, "kv": gains.kv, "kp": gains.kp}
         if gains.k is not None and int(self.path["gain_mode"]) == 0:
             path: dict[str, float | int] = {"k": gains.k}
@@ -368,13 +411,20 @@ def _roles(scenario: Scenario) -> dict[str, str]:
 
 
 def plant_parameters(scenario: Scenario) -> plant_model.PlantParameters:
-    """The plant parameters of a scenario's TricyclePlant instance (defaults filled in)."""
+    """The plant parameters of a scenario's TricyclePlant instance (defaults filled in).
+
+    Args:
+        scenario: a loaded scenario with one TricyclePlant instance.
+    """
     roles = _roles(scenario)
     if "plant" not in roles:
         raise DesignError(f"scenario {scenario.name}: no TricyclePlant instance")
-    pp = {**_defaults(PLANT_PORTS), **scenario.instances[roles["plant"]].parameters}
+    pp = _numbers(
+        {**_defaults(PLANT_PORTS), **scenario.instances[roles["plant"]].parameters},
+        roles["plant"],
+    )
     p = plant_model.PlantParameters(
-        **{f.name: float(pp[f.name]) for f in fields(plant_model.PlantParameters)}
+        **{f.name: pp[f.name] for f in fields(plant_model.PlantParameters)}
     )
     try:
         p.check()
@@ -383,11 +433,47 @@ def plant_parameters(scenario: Scenario) -> plant_model.PlantParameters:
     return p
 
 
+def _numbers(values: dict[str, Any], instance: str) -> dict[str, float]:
+    """Parameters as floats; a value that is not a number is the scenario's error."""
+    out = {}
+    for key, value in values.items():
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ScenarioError(
+                f"instances.{instance}.parameters.{key}: expected a number, got {value!r}"
+            )
+        out[key] = float(value)
+    return out
+
+
+def _gs_order(scenario: Scenario, roles: dict[str, str]) -> tuple[str, ...]:
+    """The master's Gauss-Seidel order, as roles, from the components' declared feedthrough.
+
+    The same rule and the same dependency tables as the master (which reads them from the
+    model descriptions the build writes from these ``Port`` tables), without needing FMUs.
+    """
+    ports = {"plant": PLANT_PORTS, "motor": MOTOR_PORTS, "path": PATH_PORTS}
+    role_of = {name: role for role, name in roles.items()}
+    feedthrough = {
+        name: {p.name: frozenset(p.depends_on) for p in ports[role] if p.causality == "output"}
+        for role, name in roles.items()
+    }
+    edges = []
+    for src, dst in scenario.connections:
+        si, _, sv = src.partition(".")
+        di, _, dv = dst.partition(".")
+        edges.append((si, sv, di, dv))
+    order = graph.execution_order(list(scenario.instances), edges, feedthrough)
+    return tuple(role_of[name] for name in order)
+
+
 def loop_setup(scenario: Scenario) -> LoopSetup:
     """Resolve a scenario's standard closed loop (plant, motor control, path control).
 
     Raises :class:`DesignError` unless the scenario is that loop with the standard wiring and
     the steering-angle loop on (``steer_mode = 0``).
+
+    Args:
+        scenario: a loaded scenario.
     """
     roles = _roles(scenario)
     missing = {"plant", "motor", "path"} - set(roles)
@@ -421,12 +507,13 @@ def loop_setup(scenario: Scenario) -> LoopSetup:
         )
     return LoopSetup(
         plant=plant_parameters(scenario),
-        motor={k: float(v) for k, v in motor.items()},
-        path={k: float(v) for k, v in path.items()},
+        motor=_numbers(motor, roles["motor"]),
+        path=_numbers(path, roles["path"]),
         names=roles,
         multiples={role: scenario.instances[name].step_multiple for role, name in roles.items()},
         base_step=scenario.base_step,
         algorithm=scenario.algorithm,
+        order=_gs_order(scenario, roles),
     )
 
 
@@ -447,7 +534,14 @@ def _path_command(setup: LoopSetup, gains: path_model.PathGains, y: float, theta
     e_y_dot = path_model.cross_track_rate(v, e_theta)
     cp = setup.path
     return path_model.steering_command(
-        e_y, e_y_dot, v, gains, cp["l"], cp["v_min"], cp["alpha_max"]
+        e_y,
+        e_y_dot,
+        v,
+        gains,
+        cp["l"],
+        cp["v_min"],
+        cp["alpha_max"],
+        cp.get("approach_angle", path_model.APPROACH_ANGLE),
     )
 
 
@@ -482,6 +576,10 @@ def closed_loop_rhs(
     The monolithic model's equations (:mod:`wmr_cosim.monolithic`) without the reference-model
     states (they feed nothing back) and without the anti-windup clamp (inactive near the
     operating point). ``omega0`` is Omega(0) of eq. (7) for drive and steering.
+
+    Args:
+        setup: the resolved loop.
+        omega0: Omega(0) of eq. (7), drive and steering [rad/s].
     """
     p = setup.plant
     c = plant_model.derived_constants(p)
@@ -518,6 +616,9 @@ def equilibrium(setup: LoopSetup) -> OperatingPoint:
 
     Omega(0) of the drive is taken as the cruise shaft speed (the paper scenarios start at
     cruise speed, where the controller measures it); it only shifts the integral's value.
+
+    Args:
+        setup: the resolved loop.
     """
     p = setup.plant
     v = setup.path["v_cruise"]
@@ -572,6 +673,10 @@ def closed_loop_matrix(setup: LoopSetup, op: OperatingPoint | None = None) -> np
 
     Central differences with steps of 1e-6 of the coordinate (at least 1e-6 absolute): small
     against the regularised friction's ramp (1e-2 rad/s), so its slope is resolved.
+
+    Args:
+        setup: the resolved loop.
+        op: the operating point (None: computed with :func:`equilibrium`).
     """
     op = op or equilibrium(setup)
     return _jacobian(closed_loop_rhs(setup, op.omega0), op.state)
@@ -585,6 +690,11 @@ def drive_share(a: np.ndarray, labels: Sequence[str], drive: Sequence[str]) -> n
 
     Participation factors |v_ki w_ik| (right and left eigenvectors) are independent of the
     states' units; the share is the drive states' part of their sum.
+
+    Args:
+        a: a square matrix.
+        labels: the name of each of its states.
+        drive: the names of the drive block's states.
     """
     values, right = np.linalg.eig(a)
     left = np.linalg.inv(right)
@@ -611,7 +721,11 @@ class DesignCheck:
         return bool(np.all(self.eigenvalues.real < 0.0))
 
     def eigenvalue(self, source: str) -> list[complex]:
-        """The eigenvalue(s) paired with the target(s) of ``source`` (e.g. "eq. (7) drive")."""
+        """The eigenvalue(s) paired with the target(s) of ``source`` (e.g. "eq. (7) drive").
+
+        Args:
+            source: a target's ``source``, e.g. ``"eq. (7) drive"``.
+        """
         return [v for t, v, _ in self.matches if t.source == source]
 
 
@@ -637,6 +751,11 @@ def check_design(
     target) it is reported. The separations of neighbouring loops along each motor's chain
     (velocity / steering angle, acceleration / velocity, armature / acceleration) are computed
     from the design's poles and from the eigenvalues; below ``separation`` is reported.
+
+    Args:
+        setup: the resolved loop with the gains to check.
+        separation: N: separations below it are reported.
+        tolerance: relative distance from a design pole above which it is reported.
     """
     op = equilibrium(setup)
     a = closed_loop_matrix(setup, op)
@@ -658,6 +777,11 @@ def check_design(
     eig = np.array(_sorted_poles(eig))
 
     warnings = []
+    if not math.isclose(setup.motor["kp"], gains.kp, rel_tol=1e-9):
+        warnings.append(
+            f"the motor's kp = {setup.motor['kp']:g} 1/s differs from the path's kp = "
+            f"{gains.kp:g} 1/s: eq. (12) takes the steering loop's kp as its own"
+        )
     if not np.all(eig.real < 0.0):
         worst = eig[np.argmax(eig.real)]
         warnings.append(f"the linearized closed loop is unstable: eigenvalue {_fmt_c(worst)} 1/s")
@@ -701,7 +825,8 @@ def check_design(
         for which in ("reference", "actual"):
             entry[which] = abs(pole(inner, which)) / abs(pole(outer, which))
         seps.append(entry)
-        low = [w for w in ("reference", "actual") if entry[w] < separation]
+        # the design meets N exactly (up to rounding) for the slower motor
+        low = [w for w in ("reference", "actual") if entry[w] < separation * (1.0 - 1e-9)]
         if low:
             text = (
                 f"separation {entry['name']}: design {entry['reference']:.3g}, closed loop "
@@ -761,6 +886,10 @@ def linearize_components(setup: LoopSetup, op: OperatingPoint | None = None) -> 
 
     The motor's and the path's functions are affine near the operating point, so the
     differences are exact there; the plant's are the Jacobians of ``derivatives``.
+
+    Args:
+        setup: the resolved loop.
+        op: the operating point (None: computed with :func:`equilibrium`).
     """
     op = op or equilibrium(setup)
     p = setup.plant
@@ -809,13 +938,33 @@ def linearize_components(setup: LoopSetup, op: OperatingPoint | None = None) -> 
     return Linearization(jac[:, :7], jac[:, 7:], plant_c, path_d, motor_step, jo[:, :2], jo[:, 2:])
 
 
+def _expm(m: np.ndarray) -> np.ndarray:
+    """Matrix exponential by scaling and squaring with an 18-term Taylor series.
+
+    For the 9 x 9 matrices here this is ~100 x faster than ``scipy.linalg.expm`` (whose
+    overhead dominates at this size), which matters for the step scans; after scaling to a
+    norm <= 1/2 the truncation error is below 1e-21 (tests compare with scipy).
+    """
+    norm = float(np.max(np.sum(np.abs(m), axis=0))) if m.size else 0.0
+    squarings = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0.5 else 0
+    x = m / 2.0**squarings
+    term = np.eye(len(m))
+    total = term.copy()
+    for j in range(1, 19):
+        term = term @ x / j
+        total += term
+    for _ in range(squarings):
+        total = total @ total
+    return total
+
+
 def _zoh(a: np.ndarray, b: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold discretization over h (the plant's RK4 substeps resolve it)."""
     n, m = b.shape
     big = np.zeros((n + m, n + m))
     big[:n, :n] = a * h
     big[:n, n:] = b * h
-    e = expm(big)
+    e = _expm(big)
     return e[:n, :n], e[:n, n:]
 
 
@@ -908,11 +1057,18 @@ def sampled_loop(
     """The linear map of the master's macro steps over one period, at ``base_step``.
 
     Reproduces :mod:`wmr_cosim.master`: at macro step n every instance with
-    ``n % step_multiple == 0`` is due. Gauss-Seidel goes plant -> path -> motor; each due
+    ``n % step_multiple == 0`` is due. Gauss-Seidel goes in ``setup.order`` (plant -> path
+    -> motor for the standard wiring); each due
     instance sets its inputs from the newest outputs (ones read earlier in the same macro
     step included), steps, and its outputs are read. Jacobi sets all due inputs from the
     outputs read at the end of the previous macro step, then steps all. An output with direct
     feedthrough, read after doStep, uses the inputs set before it (FMU semantics).
+
+    Args:
+        setup: the resolved loop (step multiples and Gauss-Seidel order from it).
+        base_step: the master's base step h [s].
+        algorithm: ``"gauss-seidel"`` or ``"jacobi"``.
+        lin: the instances' linearizations (None: computed here; pass them when calling this often).
     """
     if algorithm not in ("gauss-seidel", "jacobi"):
         raise DesignError(f"algorithm {algorithm!r}: expected 'gauss-seidel' or 'jacobi'")
@@ -957,22 +1113,24 @@ def sampled_loop(
         return t
 
     period = math.lcm(*(u.multiple for u in units.values()))
+    macro: dict[tuple[str, ...], np.ndarray] = {}  # the map of one macro step, by who is due
     total = np.eye(n)
     for step in range(period):
-        due = [name for name in GS_ORDER if step % units[name].multiple == 0]
-        if algorithm == "gauss-seidel":
-            for name in due:
-                total = do_step(name) @ set_inputs(name) @ total
-        else:
-            # all due inputs from the values held at t_n: one simultaneous update
+        due = tuple(name for name in setup.order if step % units[name].multiple == 0)
+        if due not in macro:
             t = np.eye(n)
-            for name in due:
-                _, w = offset[name]
-                t[w, :] = set_inputs(name)[w, :]
-            s_all = np.eye(n)
-            for name in due:
-                s_all = do_step(name) @ s_all
-            total = s_all @ t @ total
+            if algorithm == "gauss-seidel":
+                for name in due:
+                    t = do_step(name) @ set_inputs(name) @ t
+            else:
+                # all due inputs from the values held at t_n: one simultaneous update
+                for name in due:
+                    _, w = offset[name]
+                    t[w, :] = set_inputs(name)[w, :]
+                for name in due:
+                    t = do_step(name) @ t
+            macro[due] = t
+        total = macro[due] @ total
     return SampledLoop(total, period, base_step, algorithm, tuple(labels))
 
 
@@ -982,7 +1140,14 @@ def spectral_radius(
     algorithm: str = "gauss-seidel",
     lin: Linearization | None = None,
 ) -> float:
-    """Spectral radius per base step of the sampled loop at ``base_step`` [s]."""
+    """Spectral radius per base step of the sampled loop at ``base_step`` [s].
+
+    Args:
+        setup: the resolved loop.
+        base_step: the base step h [s].
+        algorithm: ``"gauss-seidel"`` or ``"jacobi"``.
+        lin: the instances' linearizations (None: computed here).
+    """
     return sampled_loop(setup, base_step, algorithm, lin).spectral_radius
 
 
@@ -999,6 +1164,14 @@ def step_limit(
     Scanned on a logarithmic grid from ``h_min`` (60 points per decade) for the first step
     with rho >= 1, then bisected to ``rel_tol``. Returns ``math.inf`` if the loop stays
     stable up to ``h_max``; raises :class:`DesignError` if it is unstable already at ``h_min``.
+
+    Args:
+        setup: the resolved loop.
+        algorithm: ``"gauss-seidel"`` or ``"jacobi"``.
+        lin: the instances' linearizations (None: computed here).
+        h_min: smallest base step scanned [s].
+        h_max: largest base step scanned [s].
+        rel_tol: relative accuracy of the bisection.
     """
     lin = lin or linearize_components(setup)
 
@@ -1119,8 +1292,6 @@ def _edit_parameters(text: str, changes: dict[str, dict[str, Any]]) -> str:
 
 
 def _apply_changes(data: dict[str, Any], changes: dict[str, dict[str, Any]]) -> dict[str, Any]:
-    import copy
-
     out = copy.deepcopy(data)
     for inst, values in changes.items():
         out["instances"][inst].setdefault("parameters", {}).update(values)
@@ -1136,6 +1307,12 @@ def write_scenario(
     not read back as exactly the intended data, or the copy goes to another folder and the
     scenario names files relative to its own (FMUs, table sources), the file is regenerated
     from the data instead, with those paths made absolute.
+
+    Args:
+        scenario: the loaded scenario (it must have been read from a file).
+        changes: instance name -> {parameter: value} to set.
+        out: the file to write.
+        note: a comment line put at the top (none if empty).
     """
     if scenario.path is None:
         raise DesignError("--write needs a scenario read from a file")
@@ -1182,6 +1359,9 @@ def without_coulomb(setup: LoopSetup) -> LoopSetup:
     c tanh(omega / eps) acts like a viscous damper c / eps (1000 x the real viscous friction
     with the defaults). That holds only while |omega| stays well inside eps; for motions well
     beyond it the slope is gone, which this variant models.
+
+    Args:
+        setup: the resolved loop.
     """
     return replace(setup, plant=setup.plant.replace(coulomb_drive=0.0, coulomb_steer=0.0))
 
@@ -1203,7 +1383,13 @@ class StepLimit:
 
 
 def step_limits(setup: LoopSetup, algorithm: str, lin: Linearization | None = None) -> StepLimit:
-    """:func:`step_limit` for the loop as linearized and for :func:`without_coulomb`."""
+    """:func:`step_limit` for the loop as linearized and for :func:`without_coulomb`.
+
+    Args:
+        setup: the resolved loop.
+        algorithm: ``"gauss-seidel"`` or ``"jacobi"``.
+        lin: the instances' linearizations for ``setup`` (None: computed here).
+    """
     lin = lin or linearize_components(setup)
     small = step_limit(setup, algorithm, lin)
     large = step_limit(without_coulomb(setup), algorithm)
@@ -1300,6 +1486,13 @@ def run_design(
 
     ``k`` defaults to the scenario's path pole (1 1/s if there is none). The check and the
     step limits are for the designed gains, or for the scenario's own with ``scenario_gains``.
+
+    Args:
+        scenario: a loaded scenario.
+        k: the path pole [1/s] (None: the scenario's).
+        separation: N, each loop N times faster than the next.
+        tolerance: see :func:`check_design`.
+        scenario_gains: check and predict for the scenario's gains, not the designed.
     """
     p = plant_parameters(scenario)
     roles = _roles(scenario)
@@ -1329,7 +1522,11 @@ def run_design(
 
 
 def format_report(report: DesignReport) -> str:
-    """The report as the text ``wmr-cosim design`` prints."""
+    """The report as the text ``wmr-cosim design`` prints.
+
+    Args:
+        report: from :func:`run_design`.
+    """
     out: list[str] = []
     add = out.append
     d = report.designed
@@ -1446,7 +1643,12 @@ def _moduli_per_step(loop: SampledLoop) -> np.ndarray:
 
 
 def plot_design(report: DesignReport, out_dir: Path) -> list[Path]:
-    """Draw ``design_poles.png`` and ``design_spectral_radius.png`` into ``out_dir``."""
+    """Draw ``design_poles.png`` and ``design_spectral_radius.png`` into ``out_dir``.
+
+    Args:
+        report: from :func:`run_design`.
+        out_dir: folder for the PNG files.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -1458,7 +1660,6 @@ def plot_design(report: DesignReport, out_dir: Path) -> list[Path]:
     lin = report.lin or linearize_components(setup, check.operating_point)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
-    gs = report.limits["gauss-seidel"]
 
     # poles: continuous (s-plane, symmetric-log real axis) and sampled (z-plane)
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12.5, 5.0))
@@ -1499,30 +1700,50 @@ def plot_design(report: DesignReport, out_dir: Path) -> list[Path]:
 
     theta = np.linspace(0, 2 * np.pi, 400)
     ax2.plot(np.cos(theta), np.sin(theta), "k-", lw=0.8)
-    steps = [setup.base_step]
-    if math.isfinite(gs.small_signal):
-        steps += [0.5 * gs.small_signal, 0.97 * gs.small_signal, 1.03 * gs.small_signal]
-    for j, h in enumerate(steps):
-        loop = sampled_loop(setup, h, "gauss-seidel", lin)
-        mu = loop.eigenvalues
-        mu = mu[np.abs(mu) > 1e-12]
-        ax2.plot(
-            mu.real,
-            mu.imag,
-            "o",
-            ms=5,
-            mfc="none",
-            color=f"C{j}",
-            label=f"h = {h * 1e3:.3g} ms, rho = {loop.spectral_radius:.4f}",
-        )
+    # Multi-rate loops have a map per period only, whose eigenvalues hide where a mode
+    # crosses (z = -1 per base step shows as +1 over an even period). The z-plane shows the
+    # loop with every instance stepped every base step instead; its fast modes, which set
+    # the limit, are the same loop of plant and motor.
+    single = replace(setup, multiples=dict.fromkeys(setup.multiples, 1))
+    lin1 = linearize_components(single, check.operating_point)
+    j = 0
+    spread = 0.0  # how far the single-rate limits are from the scenario's
+    for algorithm, marker in (("gauss-seidel", "o"), ("jacobi", "s")):
+        h_lim = step_limit(single, algorithm, lin1)
+        own = report.limits[algorithm].small_signal
+        if math.isfinite(h_lim) and math.isfinite(own):
+            spread = max(spread, abs(h_lim / own - 1.0))
+        steps = [0.97 * h_lim, 1.03 * h_lim] if math.isfinite(h_lim) else []
+        if algorithm == "gauss-seidel":
+            steps.insert(0, setup.base_step)
+        for h in steps:
+            loop = sampled_loop(single, h, algorithm, lin1)
+            mu = loop.eigenvalues
+            mu = mu[np.abs(mu) > 1e-12]
+            ax2.plot(
+                mu.real,
+                mu.imag,
+                marker,
+                ms=5,
+                mfc="none",
+                color=f"C{j}",
+                label=f"{algorithm}, h = {h * 1e3:.3g} ms, rho = {loop.spectral_radius:.4f}",
+            )
+            j += 1
     ax2.set_aspect("equal")
+    ax2.set_xlim(-1.4, 1.4)  # an unstable mode far outside is told by its rho in the legend
+    ax2.set_ylim(-1.15, 1.15)
     ax2.set_xlabel("Re z")
     ax2.set_ylabel("Im z")
-    # multi-rate: the map over one period (a mode at z = -1 per base step sits at +1 here)
-    per = "" if loop.period == 1 else f", map over {loop.period} base steps"
-    ax2.set_title(f"sampled loop, Gauss-Seidel{per}; rho per base step", fontsize=10)
+    title = "sampled loop: eigenvalues per base step"
+    if any(m != 1 for m in setup.multiples.values()):
+        title += (
+            "\n(all instances every base step; the limits differ from the multi-rate "
+            f"scenario's by {100 * spread:.2g} %)"
+        )
+    ax2.set_title(title, fontsize=9)
     ax2.grid(True, alpha=0.3)
-    ax2.legend(fontsize=8, loc="lower left")
+    ax2.legend(fontsize=7, loc="lower left")
     fig.tight_layout()
     path = out_dir / "design_poles.png"
     fig.savefig(path, dpi=110)
@@ -1569,7 +1790,7 @@ def plot_design(report: DesignReport, out_dir: Path) -> list[Path]:
         fontsize=10,
     )
     ax2.set_yscale("log")
-    ax2.set_ylim(1e-3, 3.0)
+    ax2.set_ylim(0.05, 3.0)  # the period map hides smaller ones (numerical zeros)
     ax2.set_ylabel("|eigenvalue| per base step")
     ax2.set_title("moduli of all eigenvalues of the sampled loop", fontsize=10)
     fig.tight_layout()
@@ -1586,12 +1807,13 @@ def _cmd_design(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario or default_scenario())
     if not (math.isfinite(args.tolerance) and args.tolerance > 0.0):
         raise DesignError(f"--tolerance {args.tolerance!r}: must be a positive fraction")
+    if args.write:
+        setup = loop_setup(scenario)  # --write needs the whole loop: fail before the work
     report = run_design(
         scenario, args.k, args.separation, args.tolerance, scenario_gains=args.scenario_gains
     )
     print(format_report(report))
     if args.write:
-        setup = loop_setup(scenario)
         source = scenario.path.name if scenario.path else scenario.name
         out = write_scenario(
             scenario,
@@ -1614,7 +1836,11 @@ def _cmd_design(args: argparse.Namespace) -> int:
 
 
 def add_subcommand(subparsers: Any) -> None:
-    """Register ``wmr-cosim design`` (called by :func:`wmr_cosim.cli.make_parser`)."""
+    """Register ``wmr-cosim design`` (called by :func:`wmr_cosim.cli.make_parser`).
+
+    Args:
+        subparsers: the CLI's ``add_subparsers()`` object.
+    """
     p = subparsers.add_parser(
         "design",
         help="gains from the path pole (section III), closed-loop check, largest stable step",

@@ -160,6 +160,8 @@ def _supervise(
         raise exc
 
     # The child ended without a word: crashed, exited, or was stopped by us.
+    if sim.progress:  # its progress bar was cut off in the middle of a line
+        sys.stderr.write("\n")
     stack = _parse_stack(stack_file)
     code = proc.returncode
     if timed_out:

@@ -52,6 +52,7 @@ import importlib
 import itertools
 import logging
 import math
+import os
 import shutil
 import sys
 import tempfile
@@ -364,6 +365,7 @@ class _Slave:
 
     def load(self, unzipdir: Path, fmu_logging: str) -> None:
         md = self.plan.md
+        cwd = os.getcwd()
         try:
             self.fmu = FMU2Slave(
                 guid=md.guid,
@@ -376,6 +378,11 @@ class _Slave:
                 f"cannot load the shared library for instance '{self.name}': {exc}",
                 path=self.plan.spec.fmu,
             ) from exc
+        finally:
+            # fmpy changes into binaries/<platform> to load the library and does not change
+            # back if that fails; the folder is removed after the run, and the process would
+            # be left in a deleted working directory.
+            os.chdir(cwd)
         for name in (
             "fmi2SetupExperiment",
             "fmi2EnterInitializationMode",
@@ -894,7 +901,7 @@ class CoSimulation:
     def _check_time_grid(self) -> tuple[int, int]:
         for name in ("start_time", "stop_time", "base_step"):
             value = getattr(self, name)
-            if not _is_number(value) or not math.isfinite(value):
+            if not _is_number(value) or not abs(value) <= sys.float_info.max:  # finite
                 raise ScenarioError(f"expected a finite number, got {value!r}", field=name)
         if self.base_step <= 0:
             raise ScenarioError(f"must be positive, got {self.base_step!r}", field="base_step")
@@ -1026,7 +1033,7 @@ class CoSimulation:
                 )
             kind = _storage(v)
             ok = {
-                "Real": _is_number(value) and math.isfinite(value),
+                "Real": _is_number(value) and abs(value) <= sys.float_info.max,  # finite
                 "Integer": isinstance(value, int)
                 and not isinstance(value, bool)
                 and -(2**31) <= value < 2**31,  # fmi2Integer is a C int

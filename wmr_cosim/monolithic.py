@@ -56,14 +56,14 @@ def _roles(scenario: Scenario) -> dict[str, str]:
     by_component = {"TricyclePlant": "plant", "MotorControl": "motor", "PathController": "path"}
     roles: dict[str, str] = {}
     for inst in scenario.instances.values():
-        role = by_component.get(inst.component or "")
+        role = by_component.get(inst.kind or "")
         if role is None:
             raise ScenarioError(
                 f"monolithic reference: instance {inst.name!r} ({inst.fmu}) is not one of the "
                 "project's components"
             )
         if role in roles:
-            raise ScenarioError(f"monolithic reference: two {inst.component} instances")
+            raise ScenarioError(f"monolithic reference: two {inst.kind} instances")
         roles[role] = inst.name
     if "plant" not in roles or "motor" not in roles:
         raise ScenarioError("monolithic reference: needs a TricyclePlant and a MotorControl")

@@ -22,7 +22,7 @@ from .scenario import Scenario
 
 def _role(scenario: Scenario, component: str) -> str | None:
     for inst in scenario.instances.values():
-        if inst.component == component:
+        if inst.kind == component:
             return inst.name
     return None
 

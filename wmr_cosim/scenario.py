@@ -17,7 +17,14 @@ from .errors import ScenarioError
 from .sources import Source, source_from_dict
 
 # FMU names that mean "our component" rather than a path
-COMPONENT_NAMES = ("TricyclePlant", "MotorControl", "PathController")
+COMPONENT_NAMES = (
+    "TricyclePlant",
+    "MotorControl",
+    "PathController",
+    "PurePursuit",
+    "Stanley",
+    "PIMotorControl",
+)
 
 _SCENARIO_KEYS = {
     "name": str,
@@ -50,6 +57,20 @@ class InstanceConfig:
     def component(self) -> str | None:
         """Our component name if the FMU is one of ours, else None."""
         return self.fmu if self.fmu in COMPONENT_NAMES else None
+
+    @property
+    def kind(self) -> str | None:
+        """Which of our components this instance is, also for a path to one of our FMUs.
+
+        A path counts when its file is named like our FMU (``.../TricyclePlant.fmu``, as in
+        an exported SSP); used to recognise the plant, motor and path roles for plots,
+        summaries and the monolithic reference. Unlike :attr:`component` it never causes a
+        build.
+        """
+        if self.component:
+            return self.component
+        stem = Path(self.fmu).stem
+        return stem if stem in COMPONENT_NAMES else None
 
 
 @dataclass
@@ -107,6 +128,9 @@ class Scenario:
 
         Names that are not in the table (or not of the form instance.variable) are returned
         unchanged.
+
+        Args:
+            name: ``"instance.variable"`` with the variable as the scenario names it.
         """
         inst, dot, var = name.partition(".")
         config = self.instances.get(inst)
@@ -202,7 +226,10 @@ def _check_type(value: Any, expected: type, where: str) -> Any:
     if expected is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ScenarioError(f"{where}: expected a number, got {value!r}")
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:  # tomllib reads integers of any size
+            raise ScenarioError(f"{where}: expected a finite number, got a huge integer") from None
         if not math.isfinite(value):
             raise ScenarioError(f"{where}: expected a finite number, got {value!r}")
         return value
@@ -266,6 +293,24 @@ def _parse_ports(table: Any, where: str) -> dict[str, str]:
     return ports
 
 
+def _file_parameter(table: dict, path: Path | None, where: str) -> str:
+    """``{ file = "name" }`` as a String parameter: the file's absolute path.
+
+    A relative name is relative to the scenario file's folder (as FMU paths and source tables
+    are), so that the FMU, which runs elsewhere, finds the file.
+    """
+    if set(table) != {"file"} or not isinstance(table["file"], str) or not table["file"]:
+        raise ScenarioError(
+            f"{where}: expected a number, boolean, string or {{ file = 'name' }}, got {table!r}"
+        )
+    name = Path(table["file"]).expanduser()
+    if not name.is_absolute() and path is not None:
+        name = path.parent / name
+    if not name.is_file():
+        raise ScenarioError(f"{where}: file {str(name)!r} not found")
+    return str(name.resolve())
+
+
 def parse_scenario(data: dict[str, Any], path: Path | None = None) -> Scenario:
     """Check a scenario given as a dict (as read from TOML) and return a :class:`Scenario`."""
     _check_keys(data, _TOP_KEYS, _where(path, "top level"))
@@ -312,8 +357,12 @@ def parse_scenario(data: dict[str, Any], path: Path | None = None) -> Scenario:
             raise ScenarioError(f"{where}.step_multiple: must be an integer >= 1")
         params = _check_type(table.get("parameters", {}), dict, f"{where}.parameters")
         for key, value in params.items():
+            if isinstance(value, dict):  # { file = "name" }: a file next to the scenario
+                params[key] = value = _file_parameter(value, path, f"{where}.parameters.{key}")
             if isinstance(value, float) and not math.isfinite(value):
                 raise ScenarioError(f"{where}.parameters.{key}: expected a finite number")
+            if isinstance(value, int) and not -(2**63) <= value < 2**63:
+                raise ScenarioError(f"{where}.parameters.{key}: integer out of TOML's 64-bit range")
             if not isinstance(value, int | float | str | bool):
                 raise ScenarioError(
                     f"{where}.parameters.{key}: expected a number, boolean or string"
@@ -365,6 +414,7 @@ def parse_scenario(data: dict[str, Any], path: Path | None = None) -> Scenario:
     _check_keys(record_table, _RECORD_KEYS, _where(path, "[record]"))
     record = record_table.get("variables")
     if record is not None:
+        _check_type(record, list, _where(path, "record.variables"))
         for i, name in enumerate(record):
             if not isinstance(name, str) or name.partition(".")[0] not in instances:
                 raise ScenarioError(
@@ -375,7 +425,7 @@ def parse_scenario(data: dict[str, Any], path: Path | None = None) -> Scenario:
     plots_table = data.get("plots", {})
     _check_type(plots_table, dict, _where(path, "[plots]"))
     _check_keys(plots_table, {"kinds"}, _where(path, "[plots]"))
-    plots = plots_table.get("kinds", [])
+    plots = _check_type(plots_table.get("kinds", []), list, _where(path, "plots.kinds"))
     for kind in plots:
         if kind not in _PLOT_KINDS:
             raise ScenarioError(
@@ -411,6 +461,16 @@ def load_scenario(path: str | Path) -> Scenario:
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(f"{path}: TOML syntax error: {err}") from None
     return parse_scenario(data, path)
+
+
+def load(path: str | Path) -> Scenario:
+    """Load a scenario from a TOML file or an SSP 1.0 archive/``.ssd`` (by suffix)."""
+    path = Path(path)
+    if path.suffix.lower() in (".ssp", ".ssd"):
+        from .ssp import load_ssp  # ssp imports this module
+
+        return load_ssp(path)
+    return load_scenario(path)
 
 
 def parse_override(text: str) -> tuple[str, float | int | bool | str]:

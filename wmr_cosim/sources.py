@@ -44,7 +44,10 @@ def _number(value: Any, where: str, *, optional: bool = False) -> float | None:
     # bool is an int subclass, but true/false for a time or amplitude is a mistake.
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ScenarioError(f"expected a number, got {value!r}", field=where)
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:  # an integer beyond the float range (tomllib reads any size)
+        raise ScenarioError("expected a finite number, got a huge integer", field=where) from None
     if not math.isfinite(value):
         raise ScenarioError(f"expected a finite number, got {value!r}", field=where)
     return value
@@ -258,6 +261,8 @@ class Table(Source):
             raise ScenarioError(
                 f"cannot read table file: {exc.strerror or exc}", file=path
             ) from exc
+        except (UnicodeDecodeError, csv.Error) as exc:  # a binary file, a NUL byte
+            raise ScenarioError(f"not a CSV text file: {exc}", file=path) from exc
         if len(rows) < 2:
             raise ScenarioError("expected a header row and at least one data row", file=path)
         header = [h.strip() for h in rows[0]]

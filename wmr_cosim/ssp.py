@@ -343,7 +343,9 @@ def export_ssp(
             )
         sources_annotation.append((target, table))
 
-    nsmap = {"ssd": NS["ssd"], "ssc": NS["ssc"], "ssv": NS["ssv"]}
+    # all prefixes on the root: libcosim's parser sees an xmlns attribute on an annotation
+    # element as a child ("Unknown algorithm: <xmlattr>") and matches the prefixes literally
+    nsmap = {"ssd": NS["ssd"], "ssc": NS["ssc"], "ssv": NS["ssv"], "osp": OSP_NS, "wmr": WMR_NS}
     now = datetime.datetime.now(datetime.UTC).replace(microsecond=0).isoformat()
     root = etree.Element(
         _q("ssd", "SystemStructureDescription"),
@@ -415,7 +417,6 @@ def export_ssp(
                 ann,
                 f"{{{OSP_NS}}}StepSizeHint",
                 {"value": _float_text(spec.step_multiple * sim.base_step)},
-                nsmap={"osp": OSP_NS},
             )
     if sim.connections:
         connections = etree.SubElement(system, _q("ssd", "Connections"))
@@ -447,8 +448,7 @@ def export_ssp(
         _q("ssc", "Annotation"),
         {"type": OSP_ANNOTATION},
     )
-    # libcosim reads the prefix literally: it must be "osp"
-    algorithm = etree.SubElement(ann, f"{{{OSP_NS}}}Algorithm", nsmap={"osp": OSP_NS})
+    algorithm = etree.SubElement(ann, f"{{{OSP_NS}}}Algorithm")
     etree.SubElement(
         algorithm, f"{{{OSP_NS}}}FixedStepAlgorithm", {"baseStepSize": _float_text(sim.base_step)}
     )
@@ -467,7 +467,6 @@ def export_ssp(
             "algorithm": sim.algorithm,
             "baseStep": _float_text(sim.base_step),
         },
-        nsmap={"wmr": WMR_NS},
     )
     if sim.record_interval is not None:
         wmr.set("recordInterval", _float_text(sim.record_interval))
@@ -560,7 +559,10 @@ class _Package:
                 f"{MAX_UNPACKED_BYTES}",
                 file=path,
             )
-        self.members = {info.filename.replace("\\", "/"): info for info in self.zip.infolist()}
+        self.members = {
+            posixpath.normpath(info.filename.replace("\\", "/")): info
+            for info in self.zip.infolist()
+        }
         self.ssd_name = SSD_NAME
 
     def close(self) -> None:
@@ -613,9 +615,20 @@ class _Package:
         if not target.is_relative_to(dest.resolve()):  # already excluded; belt and braces
             raise ScenarioError(f"unsafe archive entry {name!r}", file=self.path)
         if not target.exists():
+            info = self.members[name]
             target.parent.mkdir(parents=True, exist_ok=True)
-            with self.zip.open(self.members[name]) as src, open(target, "wb") as out:
-                shutil.copyfileobj(src, out)
+            written = 0
+            with self.zip.open(info) as src, open(target, "wb") as out:
+                # never more than the size the archive declares (checked against the limit)
+                while chunk := src.read(1 << 20):
+                    written += len(chunk)
+                    if written > info.file_size:
+                        out.close()
+                        target.unlink()
+                        raise ScenarioError(
+                            f"archive entry {name!r} is larger than it declares", file=self.path
+                        )
+                    out.write(chunk)
         return target
 
 

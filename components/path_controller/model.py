@@ -28,6 +28,10 @@ drive once |e_y| > (k1 / k0) v; with the command clipped it then turns in circle
 ``v sin(approach_angle)``: far from the line the vehicle heads for it at that angle, and near it
 (|e_y| <= (k1 / k0) v sin(approach_angle), 0.43 m in the paper's case) the law is eq. (13)
 unchanged.
+
+Curved paths (``paths.py``; the paper only treats the line): the reference point is the
+projection of R on the path, eq. (6) reads e_theta' = v (tan(alpha) / l - k_r(s)), and the
+steering feed-forward atan(l k_r) is added to eq. (13) (:func:`curvature_feed_forward`).
 """
 
 from __future__ import annotations
@@ -107,6 +111,7 @@ def steering_command(
     v_min: float,
     alpha_max: float,
     approach_angle: float = APPROACH_ANGLE,
+    feed_forward: float = 0.0,
 ) -> float:
     """Eq. (13) with the wheelbase restored, guarded near standstill and clipped [rad].
 
@@ -123,6 +128,8 @@ def steering_command(
         v_min: speed floor of the divisor [m/s] (standstill guard).
         alpha_max: the command is clipped at +-alpha_max [rad].
         approach_angle: largest approach angle to the line asked for [rad].
+        feed_forward: steering angle added before clipping [rad]; on a curved path
+            atan(l k_r) (:func:`curvature_feed_forward`), 0 on the line.
     """
     v_eff = max(abs(v), v_min)
     pull = gains.k0 * e_y  # k1 times the cross-track rate asked for, -k1 e_y'_des
@@ -130,7 +137,22 @@ def steering_command(
     if abs(pull) > limit:
         pull = math.copysign(limit, pull)
     alpha_ref = wheelbase / (gains.kp * v_eff * v_eff) * (-gains.k1 * e_y_dot - pull)
+    if feed_forward:  # (skipped at 0 so that the line's command is bit for bit eq. (13))
+        alpha_ref += feed_forward
     return max(-alpha_max, min(alpha_max, alpha_ref))
+
+
+def curvature_feed_forward(curvature: float, wheelbase: float) -> float:
+    """Steering angle that drives R along a curve of curvature k_r: atan(l k_r) [rad].
+
+    It makes e_theta' = v (tan(alpha) / l - k_r) of eq. (6) vanish on the path, so eq. (13)
+    only corrects the errors.
+
+    Args:
+        curvature: path curvature k_r at the projection of R [1/m], > 0 turning left.
+        wheelbase: the vehicle's wheelbase l [m].
+    """
+    return math.atan(wheelbase * curvature)
 
 
 def triple_pole_solution(

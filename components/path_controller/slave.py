@@ -6,37 +6,13 @@ import math
 from typing import Any
 
 from ..fmi_support import ComponentSlave, Port
-from . import model
+from . import model, paths, tracking
 
-_POSE = ("x", "y", "theta")
 PORTS: tuple[Port, ...] = (
-    Port("x", "input", "m", "x position of the guide point R"),
-    Port("y", "input", "m", "y position of the guide point R"),
-    Port("theta", "input", "rad", "heading of the vehicle"),
-    Port("v", "input", "m/s", "measured speed of R"),
-    Port(
-        "alpha_ref",
-        "output",
-        "rad",
-        "steering command, eq. (13), guarded near standstill and clipped at alpha_max",
-        depends_on=("x", "y", "theta", "v"),
-    ),
-    Port("v_ref", "output", "m/s", "speed command (v_cruise)"),
-    Port("e_x", "output", "m", "along-track error of eq. (4)", depends_on=("x", "y")),
-    Port("e_y", "output", "m", "cross-track error of eq. (4), positive left", depends_on=("x", "y")),
-    Port(
-        "e_theta",
-        "output",
-        "rad",
-        "heading error of eq. (4), wrapped to [-pi, pi)",
-        depends_on=("theta",),
-    ),
-    Port(
-        "e_y_dot",
-        "output",
-        "m/s",
-        "cross-track error rate v sin(e_theta) used in eq. (13)",
-        depends_on=("theta", "v"),
+    *tracking.INPUT_PORTS,
+    *tracking.output_ports(
+        "steering command: eq. (13) plus atan(l k_r) on curved paths, guarded near standstill "
+        "and clipped at alpha_max"
     ),
     Port("k", "parameter", "1/s", "triple pole of eq. (12) at -k (gain_mode 0)", 1.0, min=0.0),
     Port("l", "parameter", "m", "wheelbase l used in eq. (13)", 0.16, min=0.0),
@@ -68,16 +44,18 @@ PORTS: tuple[Port, ...] = (
         min=0.0,
         max=math.pi / 2.0,
     ),
+    *tracking.PATH_PORTS,
 )
 
 
 class PathController(ComponentSlave):
-    """Path-error control of eqs. (4)-(13) for a straight reference line."""
+    """Path-error control of eqs. (4)-(13): the paper's straight line, or a curved path."""
 
     PORTS = PORTS
     MODEL_DESCRIPTION = (
-        "Petrov (IECON'91) path-error controller: errors of eq. (4) to a straight line, "
-        "steering law (13) with reference dynamics (12)"
+        "Petrov (IECON'91) path-error controller: errors of eq. (4) to a straight line (or a "
+        "circle, figure-eight, waypoint spline), steering law (13) with reference dynamics "
+        "(12) plus curvature feed-forward"
     )
     DEFAULT_STOP_TIME = 20.0
     DEFAULT_STEP = 1e-2
@@ -112,12 +90,34 @@ class PathController(ComponentSlave):
             raise ValueError(
                 f"PathController: parameter gain_mode = {self.gain_mode!r}: must be 0 or 1"
             )
+        self._path = tracking.make_path("PathController", self)
+        self._tracker = tracking.Tracker(self._path)
+        self._located: tuple[tuple[float, float, float], paths.PathPoint] | None = None
+
+    def _locate(self) -> paths.PathPoint | None:
+        """Projection of the current (x, y) on a curved path (None on the line: closed form)."""
+        if isinstance(self._path, paths.Line):
+            return None
+        key = (self.x, self.y, self.theta)
+        if self._located is None or self._located[0] != key:
+            self._located = (key, self._tracker.locate(*key))
+        return self._located[1]
 
     def _compute_outputs(self) -> dict[str, float]:
-        e_x, e_y, e_theta = model.line_errors(
-            self.x, self.y, self.theta, self.line_x, self.line_y, self.line_heading
-        )
-        e_y_dot = model.cross_track_rate(self.v, e_theta)
+        point = self._locate()
+        if point is None:  # the paper's line: eq. (4) in closed form
+            e_x, e_y, e_theta = model.line_errors(
+                self.x, self.y, self.theta, self.line_x, self.line_y, self.line_heading
+            )
+            e_y_dot = model.cross_track_rate(self.v, e_theta)
+            feed_forward = 0.0
+            v_ref = self.v_cruise
+        else:
+            e_x, e_y, e_theta, e_y_dot = tracking.path_errors(
+                self._path, point, self.x, self.y, self.theta, self.v
+            )
+            feed_forward = model.curvature_feed_forward(point.k, self.l)
+            v_ref = paths.stop_speed(self._path, point.s, self.v_cruise, self.stop_deceleration)
         alpha_ref = model.steering_command(
             e_y,
             e_y_dot,
@@ -127,10 +127,11 @@ class PathController(ComponentSlave):
             self.v_min,
             self.alpha_max,
             self.approach_angle,
+            feed_forward,
         )
         return {
             "alpha_ref": alpha_ref,
-            "v_ref": self.v_cruise,
+            "v_ref": v_ref,
             "e_x": e_x,
             "e_y": e_y,
             "e_theta": e_theta,
@@ -138,10 +139,15 @@ class PathController(ComponentSlave):
         }
 
     def _step(self, current_time: float, step_size: float) -> None:
-        pass  # a straight line needs no memory: the law is static
+        # the law is static; on a curved path the projection at this communication point is
+        # kept, so that the next one searches near it (no jump between branches)
+        point = self._locate()
+        if point is not None:
+            self._tracker.commit(point)
 
     def _internal_state(self) -> dict[str, Any]:
-        return {}
+        return {"tracker": self._tracker.state()}
 
     def _restore_internal_state(self, state: dict[str, Any]) -> None:
         self._setup()
+        self._tracker.restore(state["tracker"])

@@ -277,11 +277,20 @@ def stop_torque(alpha: float, alpha_dot: float, p: PlantParameters) -> float:
 
 
 def generalized_forces(
-    state: list[float], u_drive: float, u_steer: float, p: PlantParameters, c: DerivedConstants
+    state: list[float],
+    u_drive: float,
+    u_steer: float,
+    p: PlantParameters,
+    c: DerivedConstants,
+    load_force: float = 0.0,
 ) -> tuple[float, float]:
     """Generalized active forces (Q1 [N] along v, Q2 [N m] on alpha) for saturated voltages.
 
     The voltages only enter through the currents (state); they are arguments for symmetry.
+    ``load_force`` is an external resistive force at R along the heading, opposing the
+    motion like rolling resistance (a towed load, a brake, or on a slope m g sin(slope)
+    while driving uphill); R's partial velocity along the heading is 1, so it enters Q1
+    as -load_force tanh(v / rolling_smoothing).
 
     Args:
         state: the state, 11 values in the order of :data:`STATE_NAMES` (SI units).
@@ -289,6 +298,7 @@ def generalized_forces(
         u_steer: armature voltage of the steering motor [V].
         p: the vehicle's :class:`PlantParameters`.
         c: its lumped constants, :func:`derived_constants` of ``p``.
+        load_force: resistive force at R [N] (>= 0 opposes the motion; default 0).
     """
     alpha, v, alpha_dot = state[IALPHA], state[IV], state[IALPHA_DOT]
     omega_d, omega_s = shaft_speeds(alpha, v, alpha_dot, p)
@@ -310,12 +320,19 @@ def generalized_forces(
     # rolling resistance at each wheel, opposing its rolling speed (rear: ~v, front: v sec)
     rolling = p.rolling_resistance * (c.normal_rear + c.normal_front * sec)
     q1 -= rolling * math.tanh(v / p.rolling_smoothing)
+    if load_force:
+        q1 -= load_force * math.tanh(v / p.rolling_smoothing)
     q2 = torque_s * p.gear_steer + stop_torque(alpha, alpha_dot, p)
     return q1, q2
 
 
 def derivatives(
-    state: list[float], u_drive: float, u_steer: float, p: PlantParameters, c: DerivedConstants
+    state: list[float],
+    u_drive: float,
+    u_steer: float,
+    p: PlantParameters,
+    c: DerivedConstants,
+    load_force: float = 0.0,
 ) -> list[float]:
     """Time derivative of the state for armature voltages (u_drive, u_steer) [V].
 
@@ -327,6 +344,7 @@ def derivatives(
         u_steer: armature voltage of the steering motor [V].
         p: the vehicle's :class:`PlantParameters`.
         c: its lumped constants, :func:`derived_constants` of ``p``.
+        load_force: resistive force at R [N] (:func:`generalized_forces`).
 
     Returns:
         The 11 derivatives, in the order of the state.
@@ -341,7 +359,7 @@ def derivatives(
 
     m11, m12, m22 = mass_matrix(alpha, p, c)
     c1, c2 = coriolis(alpha, v, alpha_dot, p, c)
-    q1, q2 = generalized_forces(state, ud, us, p, c)
+    q1, q2 = generalized_forces(state, ud, us, p, c, load_force)
     r1, r2 = q1 - c1, q2 - c2
     det = m11 * m22 - m12 * m12
     v_dot = (m22 * r1 - m12 * r2) / det
@@ -421,12 +439,18 @@ def stored_energy(state: list[float], p: PlantParameters, c: DerivedConstants) -
 
 
 def power_balance(
-    state: list[float], u_drive: float, u_steer: float, p: PlantParameters, c: DerivedConstants
+    state: list[float],
+    u_drive: float,
+    u_steer: float,
+    p: PlantParameters,
+    c: DerivedConstants,
+    load_force: float = 0.0,
 ) -> dict[str, float]:
     """Instantaneous powers [W] for the energy balance of the plant.
 
-    ``electrical_in`` = ``d stored/dt`` + ``copper`` + ``friction`` (+ the end-stop damper),
-    where ``friction`` collects viscous, Coulomb and rolling-resistance losses.
+    ``electrical_in`` = ``d stored/dt`` + ``copper`` + ``friction`` (+ the end-stop damper)
+    + ``load``, where ``friction`` collects viscous, Coulomb and rolling-resistance losses and
+    ``load`` is the power taken by the external load force.
 
     Args:
         state: the state, 11 values in the order of :data:`STATE_NAMES` (SI units).
@@ -434,9 +458,10 @@ def power_balance(
         u_steer: armature voltage of the steering motor [V].
         p: the vehicle's :class:`PlantParameters`.
         c: its lumped constants, :func:`derived_constants` of ``p``.
+        load_force: resistive force at R [N] (:func:`generalized_forces`).
 
     Returns:
-        ``{"electrical_in", "copper", "friction", "stop_damper"}`` -> power [W].
+        ``{"electrical_in", "copper", "friction", "stop_damper", "load"}`` -> power [W].
     """
     alpha, v, alpha_dot = state[IALPHA], state[IV], state[IALPHA_DOT]
     ud = saturate(u_drive, p.voltage_limit)
@@ -467,6 +492,7 @@ def power_balance(
         "copper": p.resistance_drive * id_**2 + p.resistance_steer * is_**2,
         "friction": friction,
         "stop_damper": stop_loss,
+        "load": load_force * math.tanh(v / p.rolling_smoothing) * v,
     }
 
 
@@ -500,6 +526,7 @@ def rk4_step(
     h: float,
     p: PlantParameters,
     c: DerivedConstants,
+    load_force: float = 0.0,
 ) -> list[float]:
     """One classical Runge-Kutta step of length h [s] with the voltages held (zero-order hold).
 
@@ -510,15 +537,16 @@ def rk4_step(
         h: the step [s].
         p: the vehicle's :class:`PlantParameters`.
         c: its lumped constants, :func:`derived_constants` of ``p``.
+        load_force: resistive force at R [N], held over the step.
     """
     f = derivatives
-    k1 = f(state, u_drive, u_steer, p, c)
+    k1 = f(state, u_drive, u_steer, p, c, load_force)
     s2 = [s + 0.5 * h * k for s, k in zip(state, k1, strict=True)]
-    k2 = f(s2, u_drive, u_steer, p, c)
+    k2 = f(s2, u_drive, u_steer, p, c, load_force)
     s3 = [s + 0.5 * h * k for s, k in zip(state, k2, strict=True)]
-    k3 = f(s3, u_drive, u_steer, p, c)
+    k3 = f(s3, u_drive, u_steer, p, c, load_force)
     s4 = [s + h * k for s, k in zip(state, k3, strict=True)]
-    k4 = f(s4, u_drive, u_steer, p, c)
+    k4 = f(s4, u_drive, u_steer, p, c, load_force)
     return [
         s + h / 6.0 * (a + 2.0 * b + 2.0 * cc + d)
         for s, a, b, cc, d in zip(state, k1, k2, k3, k4, strict=True)
@@ -533,6 +561,7 @@ def advance(
     p: PlantParameters,
     c: DerivedConstants,
     max_substep: float | None = None,
+    load_force: float = 0.0,
 ) -> list[float]:
     """Integrate over one communication step of any length with the voltages held.
 
@@ -547,6 +576,7 @@ def advance(
         p: the vehicle's :class:`PlantParameters`.
         c: its lumped constants, :func:`derived_constants` of ``p``.
         max_substep: largest substep [s] (None: :func:`max_stable_substep`).
+        load_force: resistive force at R [N], held over the step.
 
     Returns:
         The state at the end of the step.
@@ -555,7 +585,7 @@ def advance(
     n = max(1, math.ceil(step / h_max - 1e-9))
     h = step / n
     for _ in range(n):
-        state = rk4_step(state, u_drive, u_steer, h, p, c)
+        state = rk4_step(state, u_drive, u_steer, h, p, c, load_force)
     return state
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import fields
 from typing import Any
 
@@ -50,9 +51,20 @@ _PARAMETER_DOCS: dict[str, tuple[str, str, float | None, float | None]] = {
 
 _DEFAULTS = model.PlantParameters()
 
+# Most RK4 substeps one communication step may take (100 s of simulated time at the default
+# 0.25 ms substep, about 7 s of wall time): a longer step (or a parameter set whose fastest
+# mode needs absurdly small substeps) is refused with an error instead of running for hours.
+MAX_SUBSTEPS = 400_000
+
 PORTS: tuple[Port, ...] = (
     Port("u_drive", "input", "V", "drive motor armature voltage (saturated at voltage_limit)"),
     Port("u_steer", "input", "V", "steering motor armature voltage (saturated at voltage_limit)"),
+    Port(
+        "load_force",
+        "input",
+        "N",
+        "external resistive force at R along the heading, opposing the motion (>= 0 resists)",
+    ),
     Port("x", "output", "m", "x position of the guide point R (rear-axle mid-point)"),
     Port("y", "output", "m", "y position of the guide point R"),
     Port("theta", "output", "rad", "heading of the platform"),
@@ -126,8 +138,23 @@ class TricyclePlant(ComponentSlave):
         return model.outputs(self._state, self._p)
 
     def _step(self, current_time: float, step_size: float) -> None:
+        substeps = step_size / self._h_sub  # advance() takes ceil() of this
+        if not substeps <= MAX_SUBSTEPS:
+            raise ValueError(
+                f"TricyclePlant: communication step size {step_size!r} s needs "
+                f"{math.ceil(substeps) if math.isfinite(substeps) else substeps:.3g} RK4 "
+                f"substeps of {self._h_sub:.3g} s (set by the fastest mode of the "
+                f"parameters), more than the {MAX_SUBSTEPS} allowed; use a smaller step"
+            )
         self._state = model.advance(
-            self._state, self.u_drive, self.u_steer, step_size, self._p, self._c, self._h_sub
+            self._state,
+            self.u_drive,
+            self.u_steer,
+            step_size,
+            self._p,
+            self._c,
+            self._h_sub,
+            self.load_force,
         )
 
     def _internal_state(self) -> dict[str, Any]:

@@ -1,0 +1,1 @@
+"""Plain PI velocity loops (FMU ``PIMotorControl``), with the ports of ``MotorControl``."""

@@ -1,0 +1,1 @@
+"""Pure-pursuit path follower (FMU ``PurePursuit``), with the ports of ``PathController``."""

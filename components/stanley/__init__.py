@@ -1,0 +1,1 @@
+"""Stanley path follower (FMU ``Stanley``), with the ports of ``PathController``."""

@@ -1,0 +1,437 @@
+"""Other importers run our FMUs: fmpy's simulate_ssp, libcosim (libcosimpy), and a C program.
+
+Each runs the exported Fig. 4 system (3 s) and is compared with our master at the same step.
+What agrees how well, and why:
+
+fmpy ``simulate_ssp`` (Jacobi, all FMUs at one step)
+    Its loop is our Jacobi loop, except that every connector starts at 0.0 and the first step
+    uses those zeros instead of the outputs at t0 (our master propagates the initial outputs
+    first). MotorControl latches Omega(0) at its first step, so it latches 0 instead of
+    2.78 rad/s and starts with a saturated transient: the robot starts about one step late.
+    Measured: |dx| 1.7e-4 m (= v h), |dy| 4.0e-5 m, |dtheta| 3.4e-4 rad, |dalpha| 1.3e-3 rad,
+    |dv| 5.4e-3 m/s at 9 ms (1e-10 at 3 s); the bounds below are about twice these. With the
+    initial outputs propagated into fmpy's connectors before its first step (a test-only
+    patch), fmpy's loop gives our Jacobi numbers bit for bit.
+libcosim (fixed-step, Jacobi-like, from the SSP with its OSP step annotations)
+    libcosim propagates initial values in initialization mode, where our plant still reports
+    its default state (it applies x0 ... v0 when initialization ends): for the first step the
+    motor control gets alpha_ref computed from the pose (0, 0, 0) instead of the real one.
+    Measured single-rate: |dy| 4.9e-5 m, |dtheta| 2.7e-4 rad, |dalpha| 8.8e-4 rad. From a
+    start where the default state is the real one (robot at rest at the origin) the numbers
+    agree to 4e-13 (V, on u_drive; 1e-16 on the states): libcosim passes the step size as
+    t_n+1 - t_n computed from nanosecond time points, which is 0.001 only to a few ulps.
+    Multi-rate (path at 10 ms) libcosim makes a slow instance's outputs visible at the end of
+    its step, our master right after the doStep call: a 10 ms difference in the path loop
+    (measured |dy| 3.4e-4 m, |dtheta| 2.6e-3 rad).
+the C host (tests/c_host/cosim_host.c, our master's calls in our master's order)
+    bit-identical results, plant alone and closed loop, asserted exactly.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pytest
+
+from wmr_cosim import hostenv
+from wmr_cosim.cli import main as cli_main
+from wmr_cosim.results import Result
+from wmr_cosim.scenario import InstanceConfig, Scenario, load_scenario
+from wmr_cosim.sources import Constant
+from wmr_cosim.ssp import export_ssp, load_ssp
+
+REPO = Path(__file__).resolve().parent.parent
+FIG4 = REPO / "scenarios" / "paper_fig4.toml"
+C_SOURCE = Path(__file__).parent / "c_host" / "cosim_host.c"
+STOP = 3.0  # s
+H = 1e-3  # s
+STATES = ["plant.x", "plant.y", "plant.theta", "plant.alpha", "plant.v"]
+RECORD = [*STATES, "motor.u_drive", "motor.u_steer", "path.alpha_ref", "path.e_y"]
+
+# bounds |importer - our master| for the Fig. 4 start (see the module docstring for why)
+FMPY_TOL = {"plant.x": 3e-4, "plant.y": 1e-4, "plant.theta": 1e-3, "plant.alpha": 3e-3,
+            "plant.v": 1e-2}  # fmt: skip
+LIBCOSIM_TOL = {"plant.x": 2e-5, "plant.y": 1e-4, "plant.theta": 6e-4, "plant.alpha": 2e-3,
+                "plant.v": 1e-5}  # fmt: skip
+LIBCOSIM_MULTIRATE_TOL = {"plant.y": 1e-3, "plant.theta": 6e-3, "plant.alpha": 2e-2}
+EXACT_TOL = 1e-9  # the same algorithm from a consistent start (measured 4e-13)
+
+
+def fig4(single_rate: bool = True, **changes) -> Scenario:
+    """Fig. 4 for 3 s, Jacobi, recorded every step; all instances at 1 ms if ``single_rate``."""
+    scenario = load_scenario(FIG4)
+    instances = scenario.instances
+    if single_rate:
+        instances = {k: replace(v, step_multiple=1) for k, v in instances.items()}
+    return replace(
+        scenario,
+        stop_time=STOP,
+        algorithm="jacobi",
+        record_interval=None,
+        record=list(RECORD),
+        instances=instances,
+        **changes,
+    )
+
+
+def at_rest(scenario: Scenario) -> Scenario:
+    """The same system started at rest at the origin (the plant's default state)."""
+    plant = replace(scenario.instances["plant"], parameters={})
+    return replace(scenario, instances={**scenario.instances, "plant": plant})
+
+
+def ours(scenario_or_ssp: Scenario | Path) -> Result:
+    """Our master's run of a scenario, or of an SSP re-imported (Jacobi, RECORD)."""
+    scenario = scenario_or_ssp
+    if isinstance(scenario_or_ssp, Path):
+        scenario = replace(load_ssp(scenario_or_ssp), record=list(RECORD))
+    with scenario.cosimulation() as sim:
+        return sim.run()
+
+
+@pytest.fixture(scope="module")
+def exports(tmp_path_factory, built_fmus) -> dict[str, Path]:
+    folder = tmp_path_factory.mktemp("importers")
+    return {
+        "fig4": export_ssp(fig4(), folder / "fig4_1ms.ssp"),
+        "rest": export_ssp(at_rest(fig4()), folder / "rest_1ms.ssp"),
+        "multirate": export_ssp(fig4(single_rate=False), folder / "fig4_multirate.ssp"),
+    }
+
+
+def max_diff(a: np.ndarray, b: np.ndarray) -> float:
+    n = min(len(a), len(b))
+    return float(np.max(np.abs(np.asarray(a[:n], float) - np.asarray(b[:n], float))))
+
+
+# --- fmpy.ssp.simulate_ssp ----------------------------------------------------------------------
+
+
+def fmpy_parameter_set(ssp: Path):
+    """The SSD's parameter bindings, read by fmpy, as the parameter set simulate_ssp applies.
+
+    simulate_ssp parses bindings but does not apply them; it applies a ``parameter_set`` with
+    names ``component.variable``.
+    """
+    from fmpy.ssp.ssd import Parameter, ParameterSet, find_components, read_ssd
+
+    ssd = read_ssd(str(ssp), validate=True)
+    parameters = ParameterSet(name="bindings")
+    for component in find_components(ssd.system):
+        for binding in component.parameterBindings:
+            for pset in binding.parameterValues:
+                for p in pset.parameters:
+                    parameters.parameters.append(
+                        Parameter(name=f"{component.name}.{p.name}", type=p.type, value=p.value)
+                    )
+    return parameters
+
+
+def run_fmpy(ssp: Path) -> np.ndarray:
+    from fmpy.ssp.simulation import simulate_ssp
+
+    rows = simulate_ssp(
+        str(ssp), stop_time=STOP, step_size=H, parameter_set=fmpy_parameter_set(ssp)
+    )
+    # fmpy labels the values after the step from t_k with t_k, and its `time += step` can add
+    # a step at the end: row k is our row k + 1
+    n = round(STOP / H)
+    assert n <= len(rows) <= n + 1
+    return rows[:n]
+
+
+def test_fmpy_simulate_ssp_runs_the_exported_fig4_system(exports):
+    theirs = run_fmpy(exports["fig4"])
+    reference = ours(exports["fig4"])
+    assert np.allclose(theirs["time"], reference.time[:-1], atol=1e-9)
+    for name, tol in FMPY_TOL.items():
+        assert max_diff(theirs[name], reference[name][1:]) < tol, name
+    # the start-up difference fades: at the end the cross-track errors agree to 0.1 % of e_y0
+    assert abs(theirs["path.e_y"][-1] - reference["path.e_y"][-1]) < 5e-5
+
+
+def test_fmpy_loop_is_our_jacobi_once_its_connectors_start_from_t0(exports, monkeypatch):
+    """The difference above is only fmpy's zero start: patch it away, and all bits agree."""
+    import fmpy.ssp.simulation as fs
+
+    components, connections = [], []
+    original_instantiate, original_step = fs.instantiate_fmu, fs.do_step
+    original_connections = fs.get_connections
+
+    def instantiate(component, *args, **kwargs):
+        original_instantiate(component, *args, **kwargs)
+        components.append(component)
+
+    def get_connections(system, *args, **kwargs):
+        found = original_connections(system, *args, **kwargs)
+        connections.extend(found)
+        return found
+
+    def propagate():  # what our master does at t0: outputs to inputs until the chain settles
+        for _ in components:
+            for c in components:
+                for connector in c.connectors:
+                    if connector.kind == "input":
+                        fs.set_value(c, connector.name, connector.value)
+                for connector in c.connectors:
+                    if connector.kind == "output":
+                        connector.value = fs.get_value(c, connector.name)
+            for start, end in connections:
+                end.value = start.value
+
+    def do_step(component, time, step_size):
+        if not getattr(do_step, "started", False):
+            do_step.started = True
+            propagate()
+        original_step(component, time, step_size)
+
+    monkeypatch.setattr(fs, "instantiate_fmu", instantiate)
+    monkeypatch.setattr(fs, "get_connections", get_connections)
+    monkeypatch.setattr(fs, "do_step", do_step)
+    theirs = run_fmpy(exports["fig4"])
+    reference = ours(exports["fig4"])
+    for name in RECORD:
+        assert max_diff(theirs[name], reference[name][1:]) == 0.0, name
+
+
+# --- libcosim ------------------------------------------------------------------------------------
+
+
+def run_libcosim(ssp: Path, names: list[str]) -> dict[str, np.ndarray]:
+    """Step libcosim's execution of the SSP and read ``names`` after every base step."""
+    pytest.importorskip("libcosimpy", reason="libcosimpy (test extra) is not installed")
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.ERROR)
+    scenario = load_ssp(ssp)
+    execution = CosimExecution.from_ssp_file(str(ssp))  # base step from the OSP annotation
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    refs, variables = {}, {}
+    for name in names:
+        inst, var = name.split(".", 1)
+        if inst not in variables:
+            md = fmpy.read_model_description(scenario.instances[inst].fmu)
+            variables[inst] = {v.name: v.valueReference for v in md.modelVariables}
+        refs[name] = (execution.slave_index_from_instance_name(inst), variables[inst][var])
+    n = round(STOP / H)
+    out = {name: np.empty(n) for name in names}
+    for k in range(n):
+        assert execution.step()
+        for name, (index, vr) in refs.items():
+            out[name][k] = observer.last_real_values(index, [vr])[0]
+    return out
+
+
+def test_libcosim_runs_the_exported_fig4_system(exports):
+    theirs = run_libcosim(exports["fig4"], RECORD)
+    reference = ours(exports["fig4"])
+    for name, tol in LIBCOSIM_TOL.items():
+        assert max_diff(theirs[name], reference[name][1:]) < tol, name
+
+
+def test_libcosim_is_our_jacobi_from_a_consistent_start(exports):
+    theirs = run_libcosim(exports["rest"], RECORD)
+    reference = ours(exports["rest"])
+    assert reference["plant.v"][-1] > 0.1  # it drives: v_ref = 0.167 m/s from the path controller
+    for name in RECORD:
+        assert max_diff(theirs[name], reference[name][1:]) < EXACT_TOL, name
+
+
+def test_libcosim_runs_the_path_controller_at_its_own_step(exports):
+    theirs = run_libcosim(exports["multirate"], RECORD)
+    reference = ours(exports["multirate"])
+    # the path controller steps every 10 ms (StepSizeHint): its outputs change only after
+    # base steps 10, 20, ... (row k holds the values after base step k + 1)
+    changed_after = np.nonzero(np.diff(theirs["path.e_y"]))[0] + 2
+    assert len(changed_after) > 100 and np.all(changed_after % 10 == 0)
+    for name, tol in LIBCOSIM_MULTIRATE_TOL.items():
+        assert max_diff(theirs[name], reference[name][1:]) < tol, name
+
+
+# --- a C host ---------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def c_host(tmp_path_factory) -> Path:
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        pytest.skip("gcc is not installed")
+    exe = tmp_path_factory.mktemp("c_host") / "cosim_host"
+    include = Path(fmpy.__file__).parent / "c-code"  # fmpy's copy of the FMI 2.0 headers
+    subprocess.run(
+        [gcc, "-std=c99", "-O2", "-Wall", "-Werror", f"-I{include}", str(C_SOURCE), "-o",
+         str(exe), "-ldl"],
+        check=True,
+    )  # fmt: skip
+    return exe
+
+
+@pytest.fixture(scope="module")
+def host_env_lines() -> str:
+    """What `wmr-cosim host-env` prints: the lines a user runs before starting a C host."""
+    done = subprocess.run(
+        [sys.executable, "-m", "wmr_cosim.cli", "host-env"], capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stderr
+    return done.stdout
+
+
+def clean_environment() -> dict[str, str]:
+    return {
+        k: v for k, v in os.environ.items() if k not in ("LD_PRELOAD", "PYTHONHOME", "PYTHONPATH")
+    }
+
+
+def write_host_config(scenario: Scenario, folder: Path) -> tuple[Path, list[str]]:
+    """The C host's configuration for a scenario (FMUs unzipped into ``folder``).
+
+    Returns the file and the recorded names: every Real output of every instance.
+    """
+    folder.mkdir(parents=True, exist_ok=True)
+    sim = scenario.cosimulation()
+    n_steps = round((sim.stop_time - sim.start_time) / sim.base_step)
+    every = round((sim.record_interval or sim.base_step) / sim.base_step)
+    lines = [
+        f"t0 {sim.start_time!r}",
+        f"step {sim.base_step!r}",
+        f"steps {n_steps}",
+        f"algorithm {sim.algorithm}",
+        f"record_every {every}",
+    ]
+    index = {spec.name: i for i, spec in enumerate(sim.instances)}
+    slots: dict[str, int] = {}
+    refs: dict[str, dict[str, object]] = {}
+    for i, spec in enumerate(sim.instances):
+        md = fmpy.read_model_description(str(spec.fmu))
+        unzipdir = Path(fmpy.extract(str(spec.fmu), unzipdir=str(folder / spec.name)))
+        resources = (unzipdir / "resources").as_uri()
+        lines.append(
+            f"instance {spec.name} {spec.step_multiple} {md.guid} "
+            f"{md.coSimulation.modelIdentifier} {unzipdir} {resources}"
+        )
+        refs[spec.name] = {v.name: v for v in md.modelVariables}
+        for name, value in spec.parameters.items():
+            v = refs[spec.name][name]
+            kind = {"Real": "R", "Integer": "I", "Boolean": "B"}[v.type]
+            lines.append(f"param {i} {kind} {v.valueReference} {float(value)!r}")
+        for v in md.modelVariables:
+            if v.causality == "output" and v.type == "Real":
+                slots[f"{spec.name}.{v.name}"] = len(slots) + 1
+                lines.append(f"read {i} {v.valueReference} {slots[f'{spec.name}.{v.name}']}")
+    for c in sim.connections:  # connections first, then sources, as the master orders them
+        inst, var = c.target.split(".", 1)
+        lines.append(f"feed {index[inst]} {refs[inst][var].valueReference} {slots[c.source]}")
+    for target, source in sim.sources.items():
+        assert isinstance(source, Constant), "the C host knows constant sources only"
+        inst, var = target.split(".", 1)
+        lines.append(f"const {index[inst]} {refs[inst][var].valueReference} {source.value!r}")
+    lines.append(f"slots {len(slots) + 1}")
+    lines.append("order " + " ".join(str(index[n]) for n in sim.execution_order()))
+    lines += [f"record {slot} {name}" for name, slot in slots.items()]
+    config = folder / "host.cfg"
+    config.write_text("\n".join(lines) + "\n")
+    return config, list(slots)
+
+
+def run_c_host(exe: Path, config: Path, env_lines: str, out: Path) -> Result:
+    script = env_lines + '\nexec "$0" "$@"\n'
+    done = subprocess.run(
+        ["/bin/sh", "-c", script, str(exe), str(config), str(out)],
+        env=clean_environment(),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    return Result.from_csv(out)
+
+
+def assert_identical(theirs: Result, reference: Result) -> None:
+    assert theirs.names == reference.names
+    assert len(theirs) == len(reference)
+    for name in theirs.names:
+        assert np.array_equal(theirs[name], reference[name]), name
+
+
+def test_c_host_runs_the_plant_under_constant_voltages(tmp_path, c_host, host_env_lines):
+    base = load_scenario(FIG4)
+    scenario = replace(
+        base,
+        stop_time=1.0,
+        record_interval=0.01,
+        instances={"plant": InstanceConfig("plant", "TricyclePlant", 1, {"v0": 0.1})},
+        connections=[],
+        sources={"plant.u_drive": Constant(6.0), "plant.u_steer": Constant(0.4)},
+        plots=[],
+    )
+    config, names = write_host_config(scenario, tmp_path / "fmus")
+    theirs = run_c_host(c_host, config, host_env_lines, tmp_path / "out.csv")
+    reference = ours(replace(scenario, record=names))
+    assert theirs["plant.x"][-1] > 0.1 and theirs["plant.alpha"][-1] > 0.03  # it moved
+    assert_identical(theirs, reference)
+
+
+def test_c_host_runs_the_fig4_closed_loop(tmp_path, c_host, host_env_lines):
+    scenario = replace(load_scenario(FIG4), stop_time=STOP)  # Gauss-Seidel, path at 10 ms
+    config, names = write_host_config(scenario, tmp_path / "fmus")
+    theirs = run_c_host(c_host, config, host_env_lines, tmp_path / "out.csv")
+    reference = ours(replace(scenario, record=names))
+    assert_identical(theirs, reference)
+
+
+def test_c_host_fails_without_the_environment(tmp_path, c_host):
+    scenario = replace(fig4(), stop_time=0.01)
+    config, _ = write_host_config(scenario, tmp_path / "fmus")
+    done = subprocess.run(
+        [str(c_host), str(config), str(tmp_path / "out.csv")],
+        env=clean_environment(),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode != 0
+    assert "undefined symbol" in done.stderr
+
+
+# --- wmr-cosim host-env --------------------------------------------------------------------------
+
+
+def test_host_env_names_what_exists():
+    env = hostenv.host_environment("Linux")
+    assert env.ok
+    values = env.as_dict()
+    assert Path(values["LD_PRELOAD"]).is_file()
+    assert "libpython" in Path(values["LD_PRELOAD"]).name
+    version = f"python{sys.version_info.major}.{sys.version_info.minor}"
+    assert (Path(values["PYTHONHOME"]) / "lib" / version / "os.py").is_file()
+    assert any((Path(p) / "numpy").is_dir() for p in values["PYTHONPATH"].split(os.pathsep))
+
+
+def test_host_env_cli_formats(capsys):
+    assert cli_main(["host-env", "--system", "Linux"]) == 0
+    out = capsys.readouterr().out
+    assert [line.split("=")[0] for line in out.splitlines() if not line.startswith("#")] == [
+        "export LD_PRELOAD",
+        "export PYTHONHOME",
+        "export PYTHONPATH",
+    ]
+    assert cli_main(["host-env", "--system", "Windows"]) == 0
+    out = capsys.readouterr().out
+    assert f'set "PATH={sys.base_prefix};%PATH%"' in out
+    assert "LD_PRELOAD" not in out
+    assert cli_main(["host-env", "--system", "Windows", "--shell", "powershell"]) == 0
+    assert "$env:PATH = " in capsys.readouterr().out
+    assert cli_main(["host-env", "--json"]) == 0
+    assert '"LD_PRELOAD"' in capsys.readouterr().out
+    assert cli_main(["host-env", "--system", "Darwin"]) == 1
+    assert "no macOS binary" in capsys.readouterr().out
