@@ -60,9 +60,7 @@ def floor(fmu: str, n_fmus: int, n_steps: int, h: float) -> None:
         vr_y = (fmi2ValueReference * 1)(vr["y"])
         values = np.zeros(n_fmus + 1)  # values[0] = the constant source, values[i+1] = y_i
         values[0] = 1.0
-        bufs = [
-            (fmi2Real * 1).from_address(values.ctypes.data + 8 * i) for i in range(n_fmus + 1)
-        ]
+        bufs = [(fmi2Real * 1).from_address(values.ctypes.data + 8 * i) for i in range(n_fmus + 1)]
         record = np.zeros((n_steps + 1, n_fmus))
         calls = [
             (
@@ -111,8 +109,10 @@ def main() -> None:
         "ratio": ours_us / floor_us,
         "note": "wall time includes loading, instantiation and teardown for both",
     }
-    print(f"ours {ours_us:.2f} us, floor {floor_us:.2f} us per FMU and step, "
-          f"ratio {ours_us / floor_us:.3f}")
+    print(
+        f"ours {ours_us:.2f} us, floor {floor_us:.2f} us per FMU and step, "
+        f"ratio {ours_us / floor_us:.3f}"
+    )
     print(write_json("master_overhead", data))
 
 

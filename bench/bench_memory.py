@@ -43,13 +43,24 @@ def main() -> None:
     results = {}
     for label, interval in (("every_step_1ms", 0.001), ("every_10ms", 0.01)):
         out = subprocess.run(
-            [sys.executable, "-c", CHILD, str(ROOT / "scenarios" / "paper_fig4.toml"), str(interval)],
-            capture_output=True, text=True, check=True,
+            [
+                sys.executable,
+                "-c",
+                CHILD,
+                str(ROOT / "scenarios" / "paper_fig4.toml"),
+                str(interval),
+            ],
+            capture_output=True,
+            text=True,
+            check=True,
         )
         results[label] = json.loads(out.stdout.strip().splitlines()[-1])
         print(label, results[label])
-    print(write_json("memory", {"scenario": "paper_fig4, stop_time 200 s, base step 1 ms",
-                                "runs": results}))
+    print(
+        write_json(
+            "memory", {"scenario": "paper_fig4, stop_time 200 s, base step 1 ms", "runs": results}
+        )
+    )
 
 
 if __name__ == "__main__":

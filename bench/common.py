@@ -28,7 +28,10 @@ def build_bench_fmu(script: str) -> Path:
         "print(FmuBuilder.build_FMU(sys.argv[1], dest=sys.argv[2]))"
     )
     out = subprocess.run(
-        [sys.executable, "-c", code, str(src), str(BUILD)], check=True, capture_output=True, text=True
+        [sys.executable, "-c", code, str(src), str(BUILD)],
+        check=True,
+        capture_output=True,
+        text=True,
     )
     return Path(out.stdout.strip().splitlines()[-1])
 

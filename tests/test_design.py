@@ -420,6 +420,15 @@ def test_design_options_and_user_errors(capsys, tmp_path):
     assert "the scenario's own gains (ka = 300" in out and "kp = 3k   = 6" in out
 
 
+def test_only_the_straight_line_loop_is_analysed():
+    curved = load_scenario(FIG4).with_overrides({"path.path_type": 1})
+    with pytest.raises(design.DesignError, match="path_type"):
+        design.loop_setup(curved)
+    velocity_mode = load_scenario(FIG4).with_overrides({"motor.steer_mode": 1})
+    with pytest.raises(design.DesignError, match="steer_mode"):
+        design.loop_setup(velocity_mode)
+
+
 def test_write_regenerates_what_it_cannot_edit_in_place(tmp_path):
     """Inline parameter tables and files named relative to the scenario still work."""
     src_dir = tmp_path / "src"

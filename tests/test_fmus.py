@@ -119,6 +119,9 @@ class Instance:
     def set(self, values: dict[str, float]) -> None:
         reals = {n: v for n, v in values.items() if self.types[n] == "Real"}
         ints = {n: v for n, v in values.items() if self.types[n] == "Integer"}
+        strings = {n: v for n, v in values.items() if self.types[n] == "String"}
+        if strings:
+            self.fmu.setString([self.vr[n] for n in strings], list(strings.values()))
         if reals:
             self.fmu.setReal([self.vr[n] for n in reals], list(reals.values()))
         if ints:
@@ -473,13 +476,21 @@ def test_reset_and_rerun_is_bit_identical(built_fmus, unzip_root, name):
 DEPENDENCY_CASES = {
     # name: operating points (parameters, inputs) at which no output is saturated or clipped,
     # so that a generic perturbation shows every real dependency
-    "TricyclePlant": [({"v0": 0.2, "alpha0": 0.1}, {"u_drive": 3.0, "u_steer": 0.5})],
+    "TricyclePlant": [
+        ({"v0": 0.2, "alpha0": 0.1}, {"u_drive": 3.0, "u_steer": 0.5, "load_force": 2.0})
+    ],
     "MotorControl": [
         ({"steer_mode": 0}, {**motor_inputs(0), "alpha_ref": 0.01, "omega_steer": 0.02}),
         ({"steer_mode": 1}, {**motor_inputs(0), "omega_steer": 0.19, "omega_steer_ref": 0.2}),
     ],
     "PathController": [
-        ({"line_heading": 0.3, "line_x": 0.1}, {"x": 0.5, "y": 0.2, "theta": 0.25, "v": 0.2})
+        ({"line_heading": 0.3, "line_x": 0.1}, {"x": 0.5, "y": 0.2, "theta": 0.25, "v": 0.2}),
+        # an open curved path near its end: the pose moves the reference point (e_theta) and
+        # the distance left (v_ref braking to the stop)
+        (
+            {"path_type": 3, "waypoints": "0 0; 1 0.3; 2 0.2", "v_cruise": 0.3},
+            {"x": 1.95, "y": 0.22, "theta": -0.05, "v": 0.2},
+        ),
     ],
 }
 

@@ -558,40 +558,6 @@ def compare(
 # plots
 
 
-def reference_path(scenario: Scenario, roles: Roles = Roles()):
-    """The path the scenario's path controller follows (``paths.Path``), or None.
-
-    Read from the path instance's parameters (the same for the three path followers).
-    """
-    from wmr_components.path_controller import paths
-    from wmr_components.path_controller.slave import PORTS
-
-    inst = scenario.instances.get(roles.path)
-    if inst is None or inst.component not in ("PathController", "PurePursuit", "Stanley"):
-        return None
-    defaults = {p.name: p.start for p in PORTS if p.causality == "parameter"}
-    values = {**defaults, **inst.parameters}
-    kwargs = {
-        name: values[name]
-        for name in (
-            "line_x",
-            "line_y",
-            "line_heading",
-            "center_x",
-            "center_y",
-            "radius",
-            "direction",
-            "lemniscate_a",
-            "waypoints",
-            "waypoints_file",
-        )
-    }
-    try:
-        return paths.make_path(int(values["path_type"]), **kwargs)
-    except ValueError:
-        return None
-
-
 def plot_overlays(table: Comparison, out_dir: str | Path, roles: Roles = Roles()) -> list[Path]:
     """Overlay plots of all runs: cross-track error, trajectories, steering, speed.
 
@@ -607,6 +573,8 @@ def plot_overlays(table: Comparison, out_dir: str | Path, roles: Roles = Roles()
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from .robot import reference_path
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -649,7 +617,7 @@ def plot_overlays(table: Comparison, out_dir: str | Path, roles: Roles = Roles()
     finish(fig, ax, "cross_track")
 
     fig, ax = plt.subplots(figsize=(7, 6))
-    ref = reference_path(table.scenario, roles)
+    ref = reference_path(table.scenario, roles.path)
     if ref is not None:
         xs = np.concatenate(
             [r.result[column["x"]] for r in runs if column["x"] in r.result] or [np.zeros(1)]

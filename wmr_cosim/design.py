@@ -380,6 +380,19 @@ class LoopSetup:
 
 
 _COMPONENT_ROLES = {"TricyclePlant": "plant", "MotorControl": "motor", "PathController": "path"}
+# the path controller's parameters the straight-line analysis reads
+_PATH_NUMBERS = (
+    "k",
+    "l",
+    "v_cruise",
+    "gain_mode",
+    "kp",
+    "k1",
+    "k0",
+    "v_min",
+    "alpha_max",
+    "approach_angle",
+)
 _STANDARD_WIRING = {
     ("plant", "x", "path", "x"),
     ("plant", "y", "path", "y"),
@@ -398,14 +411,15 @@ _STANDARD_WIRING = {
 def _roles(scenario: Scenario) -> dict[str, str]:
     roles: dict[str, str] = {}
     for inst in scenario.instances.values():
-        role = _COMPONENT_ROLES.get(inst.component or "")
+        role = _COMPONENT_ROLES.get(inst.kind or "")
         if role is None:
             raise DesignError(
-                f"scenario {scenario.name}: instance {inst.name!r} ({inst.fmu}) is not one of "
-                "the project's components; the design tool knows only the standard loop"
+                f"scenario {scenario.name}: instance {inst.name!r} ({inst.fmu}) is not a "
+                "TricyclePlant, MotorControl or PathController; the design tool knows only "
+                "the paper's loop of those three"
             )
         if role in roles:
-            raise DesignError(f"scenario {scenario.name}: two {inst.component} instances")
+            raise DesignError(f"scenario {scenario.name}: two {inst.kind} instances")
         roles[role] = inst.name
     return roles
 
@@ -419,9 +433,11 @@ def plant_parameters(scenario: Scenario) -> plant_model.PlantParameters:
     roles = _roles(scenario)
     if "plant" not in roles:
         raise DesignError(f"scenario {scenario.name}: no TricyclePlant instance")
+    names = [f.name for f in fields(plant_model.PlantParameters)]
     pp = _numbers(
         {**_defaults(PLANT_PORTS), **scenario.instances[roles["plant"]].parameters},
         roles["plant"],
+        names,
     )
     p = plant_model.PlantParameters(
         **{f.name: pp[f.name] for f in fields(plant_model.PlantParameters)}
@@ -433,15 +449,21 @@ def plant_parameters(scenario: Scenario) -> plant_model.PlantParameters:
     return p
 
 
-def _numbers(values: dict[str, Any], instance: str) -> dict[str, float]:
-    """Parameters as floats; a value that is not a number is the scenario's error."""
+def _numbers(
+    values: dict[str, Any], instance: str, required: Sequence[str] = ()
+) -> dict[str, float]:
+    """The numeric parameters as floats (text parameters such as file names are left out).
+
+    A name in ``required`` whose value is not a number is the scenario's error.
+    """
     out = {}
     for key, value in values.items():
-        if isinstance(value, bool) or not isinstance(value, int | float):
+        if isinstance(value, int | float):
+            out[key] = float(value)
+        elif key in required:
             raise ScenarioError(
                 f"instances.{instance}.parameters.{key}: expected a number, got {value!r}"
             )
-        out[key] = float(value)
     return out
 
 
@@ -500,6 +522,11 @@ def loop_setup(scenario: Scenario) -> LoopSetup:
             f"scenario {scenario.name}: motor steer_mode = {motor['steer_mode']!r}; the "
             "closed loop needs the steering-angle loop (steer_mode = 0)"
         )
+    if int(path.get("path_type", 0)) != 0:
+        raise DesignError(
+            f"scenario {scenario.name}: path path_type = {path['path_type']!r}; the design "
+            "tool linearizes about straight-line motion (path_type = 0)"
+        )
     if not float(path["v_cruise"]) > 0.0:
         raise DesignError(
             f"scenario {scenario.name}: path v_cruise = {path['v_cruise']!r}; the "
@@ -507,8 +534,8 @@ def loop_setup(scenario: Scenario) -> LoopSetup:
         )
     return LoopSetup(
         plant=plant_parameters(scenario),
-        motor=_numbers(motor, roles["motor"]),
-        path=_numbers(path, roles["path"]),
+        motor=_numbers(motor, roles["motor"], list(_defaults(MOTOR_PORTS))),
+        path=_numbers(path, roles["path"], _PATH_NUMBERS),
         names=roles,
         multiples={role: scenario.instances[name].step_multiple for role, name in roles.items()},
         base_step=scenario.base_step,
@@ -1298,6 +1325,14 @@ def _apply_changes(data: dict[str, Any], changes: dict[str, dict[str, Any]]) -> 
     return out
 
 
+def _file_tables(data: dict[str, Any]) -> list[dict[str, Any]]:
+    """The tables that may name a file relative to the scenario: sources, file parameters."""
+    tables = [t for t in data.get("sources", {}).values() if isinstance(t, dict)]
+    for inst in data.get("instances", {}).values():
+        tables += [v for v in inst.get("parameters", {}).values() if isinstance(v, dict)]
+    return tables
+
+
 def write_scenario(
     scenario: Scenario, changes: dict[str, dict[str, Any]], out: Path, note: str = ""
 ) -> Path:
@@ -1325,7 +1360,7 @@ def write_scenario(
         for inst in data.get("instances", {}).values()
     ) or any(
         isinstance(src, dict) and "file" in src and not Path(src["file"]).is_absolute()
-        for src in data.get("sources", {}).values()
+        for src in _file_tables(data)
     )
     edited = (f"# {note}\n" if note else "") + _edit_parameters(text, changes)
     try:
@@ -1338,8 +1373,8 @@ def write_scenario(
             fmu = inst.get("fmu", "")
             if fmu.endswith(".fmu") and not Path(fmu).is_absolute():
                 inst["fmu"] = str(base / fmu)
-        for src in wanted.get("sources", {}).values():
-            if isinstance(src, dict) and "file" in src and not Path(src["file"]).is_absolute():
+        for src in _file_tables(wanted):
+            if "file" in src and not Path(src["file"]).is_absolute():
                 src["file"] = str(base / src["file"])
         edited = (f"# {note}\n" if note else "") + _toml_document(wanted)
     out.parent.mkdir(parents=True, exist_ok=True)

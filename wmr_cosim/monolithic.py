@@ -90,6 +90,12 @@ def run_monolithic(scenario: Scenario, rtol: float = 1e-10, atol: float = 1e-12)
     mp = {**_defaults(MOTOR_PORTS), **inst["motor"].parameters}
     has_path = "path" in roles
     cp = {**_defaults(PATH_PORTS), **(inst["path"].parameters if has_path else {})}
+    # component features this reference does not model: refuse rather than ignore them
+    if int(cp["path_type"]) != 0:
+        raise ScenarioError("monolithic reference: only the straight line (path_type 0)")
+    plant_sources = [k for k in scenario.sources if k.partition(".")[0] == roles["plant"]]
+    if float(pp["load_force"]) != 0.0 or plant_sources:
+        raise ScenarioError("monolithic reference: no load_force (or other source) on the plant")
     p = plant_model.PlantParameters(
         **{f.name: float(pp[f.name]) for f in fields(plant_model.PlantParameters)}
     )

@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from wmr_components.path_controller import model as path_model
+from wmr_components.path_controller import paths as path_paths
+from wmr_components.path_controller import tracking as path_tracking
 from wmr_components.path_controller.slave import PORTS as PATH_PORTS
 from wmr_components.tricycle_plant.slave import PORTS as PLANT_PORTS
 
@@ -45,6 +47,8 @@ def cross_track_reference(result: Result, scenario: Scenario) -> np.ndarray | No
         return None
     if int(_param(scenario, path, PATH_PORTS, "gain_mode")) != 0:
         return None
+    if int(_param(scenario, path, PATH_PORTS, "path_type")) != 0:
+        return None  # eq. (12) from the start holds on the straight line only
     k = _param(scenario, path, PATH_PORTS, "k")
     wheelbase = _param(scenario, plant, PLANT_PORTS, "wheelbase")
     e_y0 = float(result[f"{path}.e_y"][0])
@@ -55,6 +59,27 @@ def cross_track_reference(result: Result, scenario: Scenario) -> np.ndarray | No
     e_y_ddot0 = v0 * v0 * math.cos(e_theta0) * math.tan(alpha0) / wheelbase
     t = result["time"] - result["time"][0]
     return np.array([path_model.triple_pole_solution(ti, k, e_y0, e_y_dot0, e_y_ddot0) for ti in t])
+
+
+def reference_path(scenario: Scenario, instance: str) -> path_paths.Path | None:
+    """The path an instance of PathController, PurePursuit or Stanley follows, or None.
+
+    Read from the instance's parameters (the three FMUs describe paths alike).
+
+    Args:
+        scenario: the scenario.
+        instance: the path controller's instance name.
+    """
+    inst = scenario.instances.get(instance)
+    if inst is None or inst.component not in ("PathController", "PurePursuit", "Stanley"):
+        return None
+    defaults = {p.name: p.start for p in PATH_PORTS if p.causality == "parameter"}
+    values = {**defaults, **inst.parameters}
+    names = [n for n in path_tracking.PATH_PARAMETER_NAMES if n != "path_type"]
+    try:
+        return path_paths.make_path(int(values["path_type"]), **{n: values[n] for n in names})
+    except (ValueError, TypeError):
+        return None
 
 
 def summary(result: Result, scenario: Scenario) -> dict[str, float]:
@@ -112,14 +137,20 @@ def plot(result: Result, scenario: Scenario, out_dir: Path) -> list[Path]:
             # show the approach to the path at true scale: up to where |e_y| has fallen to
             # 2 % of its peak (the rest of a straight-line run is a straight line)
             end = len(t)
-            if path and f"{path}.e_y" in result.names:
+            curve = reference_path(scenario, path) if path else None
+            if curve is not None and isinstance(curve, path_paths.Line):
+                curve = None  # the line: drawn below, the approach only
+            if curve is None and path and f"{path}.e_y" in result.names:
                 e = np.abs(result[f"{path}.e_y"])
                 big = np.nonzero(e > 0.02 * e.max())[0] if e.max() > 0 else []
                 if len(big):
                     end = min(len(t), int(big[-1] * 1.2) + 2)
-            fig.set_size_inches(10, 3.6)
+            fig.set_size_inches(*((10, 3.6) if curve is None else (7, 6)))
             ax.plot(x[:end], y[:end], label="guide point R")
-            if path:
+            if curve is not None:  # a curved path: the whole run and the whole path
+                cx, cy = curve.sample(800)
+                ax.plot(cx, cy, "k--", lw=1, label="reference path")
+            elif path:
                 lx = _param(scenario, path, PATH_PORTS, "line_x")
                 ly = _param(scenario, path, PATH_PORTS, "line_y")
                 lh = _param(scenario, path, PATH_PORTS, "line_heading")

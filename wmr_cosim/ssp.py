@@ -71,7 +71,6 @@ __all__ = [
     "SSD_NAME",
     "add_subcommand",
     "export_ssp",
-    "load_any",
     "load_ssp",
     "schema_errors",
     "validate_ssd",
@@ -1349,13 +1348,6 @@ def load_ssp(
             _EXTRACTED.remove(dest)
         raise
     return scenario
-
-
-def load_any(path: str | Path) -> Scenario:
-    """A scenario from a TOML file, or from an SSP archive (``.ssp``) or ``.ssd`` file."""
-    if Path(path).suffix.lower() in (".ssp", ".ssd"):
-        return load_ssp(path)
-    return load_scenario(path)
 
 
 # --------------------------------------------------------------------------------------------

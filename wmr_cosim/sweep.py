@@ -376,7 +376,7 @@ def _parse_grid(raw: dict, base: Scenario, file: Path) -> dict[str, GridAxis]:
             _check_value(kind, target, v, relative, file, f"{where}[{i}]")
             for i, v in enumerate(spec)
         )
-        if len(set(map(repr, values))) != len(values):  # two runs would be the same run
+        if any(a == b for i, a in enumerate(values) for b in values[i + 1 :]):  # the same run
             raise ScenarioError(
                 f"a value is listed twice in {list(values)}", file=file, field=where
             )
@@ -1815,95 +1815,100 @@ def plot_sweep(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
     from .metrics import METRICS
 
     done = [(r, records[r.index]) for r in runs if r.index in records]
     ok = [(r, rec) for r, rec in done if rec["status"] == "ok"]
+    failed = [r for r, rec in done if rec["status"] != "ok"]
     if not done:
         return []
-    groups_key = next(
+    group_key = next(
         (k for k in sweep.keys if not all(_is_number(r.values.get(k)) for r, _ in done)), None
     )
-    groups = sorted({_label(r.values.get(groups_key)) for r, _ in done}) if groups_key else [None]
+    groups = sorted({_label(r.values.get(group_key)) for r, _ in done}) if group_key else [None]
 
-    def member(run: RunSpec, group: str | None) -> bool:
-        return group is None or _label(run.values.get(groups_key)) == group
+    def in_group(run: RunSpec, group: str | None) -> bool:
+        return group is None or _label(run.values.get(group_key)) == group
 
-    def grid_of(n: int):
+    def finite(pairs: Iterable[tuple[float, Any]]) -> list[tuple[float, float]]:
+        return [(x, y) for x, y in pairs if _is_number(y) and math.isfinite(y)]
+
+    def figure(title: str, draw: Callable[[Any, str], bool], name: str) -> Path:
+        n = len(sweep.metrics)
         ncols = min(3, n)
         nrows = math.ceil(n / ncols)
         fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 3.2 * nrows), squeeze=False)
+        # fixed margins: tight_layout would double the time of these many-axes figures
+        fig.subplots_adjust(left=0.08, right=0.98, bottom=0.08, top=0.92, wspace=0.32, hspace=0.4)
         cells = list(axes.flat)
         for ax in cells[n:]:
             ax.set_visible(False)
-        return fig, cells
+        for ax, metric in zip(cells, sweep.metrics, strict=False):
+            if not draw(ax, metric):
+                ax.text(0.5, 0.5, "no finite values", ha="center", transform=ax.transAxes)
+        handles, labels = cells[0].get_legend_handles_labels()
+        if len(labels) > 1:
+            fig.legend(handles, labels, loc="upper right", fontsize="small", title=group_key)
+        fig.suptitle(title)
+        path = out_dir / name
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        return path
 
-    files = []
-    metrics = sweep.metrics
-    fig, axes = grid_of(len(metrics))
-    for ax, metric in zip(axes, metrics, strict=False):
-        for group in groups:
-            values = np.array(
-                [rec["metrics"].get(metric, math.nan) for r, rec in ok if member(r, group)],
-                dtype=float,
-            )
-            values = values[np.isfinite(values)]
-            if len(values):
-                ax.hist(values, bins="auto", alpha=0.6 if group else 0.9, label=group)
+    def histogram(ax: Any, metric: str) -> bool:
+        import numpy as np
+
         ax.set_xlabel(f"{metric} [{METRICS[metric][0]}]")
         ax.set_ylabel("runs")
-        if groups_key and ax is axes[0]:
-            ax.legend(title=groups_key, fontsize="small")
-    n_failed = len(done) - len(ok)
-    fig.suptitle(f"{sweep.name}: {len(ok)} ok runs" + (f", {n_failed} failed" if n_failed else ""))
-    fig.tight_layout()
-    path = out_dir / "histograms.png"
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    files.append(path)
+        per_group = {
+            g: [
+                y
+                for _, y in finite(
+                    (0.0, rec["metrics"].get(metric)) for r, rec in ok if in_group(r, g)
+                )
+            ]  # fmt: skip
+            for g in groups
+        }
+        every = [y for values in per_group.values() for y in values]
+        if not every:
+            return False
+        edges = np.histogram_bin_edges(every, bins="auto")  # the same bins for every group
+        for group, values in per_group.items():
+            ax.hist(values, bins=edges, alpha=0.6 if group else 0.9, label=group)
+        return True
+
+    title = f"{sweep.name}: {len(ok)} ok runs" + (f", {len(failed)} failed" if failed else "")
+    files = [figure(title, histogram, "histograms.png")]
 
     for key in sweep.keys:
         numeric = all(_is_number(r.values.get(key)) for r, _ in done)
         categories = [] if numeric else sorted({_label(r.values.get(key)) for r, _ in done})
 
-        def x_of(run: RunSpec, key: str = key, numeric: bool = numeric, cats=categories):
+        def x_of(run: RunSpec, key: str = key, numeric: bool = numeric, cats=categories) -> float:
             value = run.values.get(key)
             return float(value) if numeric else float(cats.index(_label(value)))
 
-        fig, axes = grid_of(len(metrics))
-        for ax, metric in zip(axes, metrics, strict=False):
+        def scatter(ax: Any, metric: str, key: str = key, x_of=x_of, cats=categories) -> bool:
+            drawn = False
             for group in groups:
-                pts = [
-                    (x_of(r), rec["metrics"].get(metric, math.nan))
-                    for r, rec in ok
-                    if member(r, group)
-                ]
+                pts = finite((x_of(r), rec["metrics"].get(metric)) for r, rec in ok
+                             if in_group(r, group))  # fmt: skip
                 if pts:
                     xs, ys = zip(*pts, strict=True)
                     ax.plot(xs, ys, "o", ms=3, alpha=0.7, label=group)
-            bad = [x_of(r) for r, rec in done if rec["status"] != "ok"]
-            if bad:  # where in the parameter space runs failed
-                ax.plot(
-                    bad,
-                    [0.02] * len(bad),
-                    "x",
-                    color="red",
-                    transform=ax.get_xaxis_transform(),
-                    label="failed",
-                )
-            if categories:
-                ax.set_xticks(range(len(categories)), categories, fontsize="small")
+                    drawn = True
+            if failed:  # where in the parameter space runs failed, on the x axis
+                ax.plot([x_of(r) for r in failed], [0.02] * len(failed), "x", color="red",
+                        transform=ax.get_xaxis_transform(), label="failed")  # fmt: skip
+            if cats:
+                ax.set_xticks(range(len(cats)), cats, fontsize="small")
             ax.set_xlabel(key)
             ax.set_ylabel(f"{metric} [{METRICS[metric][0]}]")
-            if ax is axes[0] and (groups_key or bad):
-                ax.legend(fontsize="small")
-        fig.tight_layout()
-        path = out_dir / f"vs_{re.sub(r'[^A-Za-z0-9_.-]+', '_', key)}.png"
-        fig.savefig(path, dpi=90)
-        plt.close(fig)
-        files.append(path)
+            return drawn
+
+        name = f"vs_{re.sub(r'[^A-Za-z0-9_.-]+', '_', key)}.png"
+        files.append(figure(f"{sweep.name}: metrics against {key}", scatter, name))
     return files
 
 

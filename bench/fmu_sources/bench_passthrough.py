@@ -12,12 +12,23 @@ class BenchPassthrough(Fmi2Slave):
         self.u = 0.0
         self.y = 0.0
         self.register_variable(
-            Real("u", causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
-                 start=0.0, description="input [1]")
+            Real(
+                "u",
+                causality=Fmi2Causality.input,
+                variability=Fmi2Variability.continuous,
+                start=0.0,
+                description="input [1]",
+            )
         )
         self.register_variable(
-            Real("y", causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
-                 initial=Fmi2Initial.exact, start=0.0, description="output = input [1]")
+            Real(
+                "y",
+                causality=Fmi2Causality.output,
+                variability=Fmi2Variability.continuous,
+                initial=Fmi2Initial.exact,
+                start=0.0,
+                description="output = input [1]",
+            )
         )
 
     def do_step(self, current_time, step_size):
