@@ -8,8 +8,9 @@ sections; every parameter of a public function has an entry ``name: text`` under
 (indented by four spaces). ``tests/test_docstrings.py`` runs :func:`problems` and compares
 ``docs/api.md`` with :func:`render`.
 
-What counts as public: the names listed in :data:`SECTIONS` (for a component model module,
-every function and class it defines whose name does not start with ``_``); of a class, its
+What counts as public: the names listed in :data:`SECTIONS` (for a module of a component,
+every function and class it defines whose name does not start with ``_``, FMU slave classes
+excepted: their ports are documented in the component's README); of a class, its
 own methods and properties that do not start with ``_``; the parameters of its own
 ``__init__`` (unless a dataclass generated it) are documented under ``Args:`` in the class
 docstring or in that of ``__init__``. Other dunder methods are not documented here.
@@ -72,15 +73,32 @@ SECTIONS: list[tuple[str, str, list[str] | None]] = [
             "FMULoadError",
         ],
     ),
-    *(
-        (f"{title}: `wmr_components.{package}.model`", f"wmr_components.{package}.model", None)
-        for title, package in (
-            ("Plant model", "tricycle_plant"),
-            ("Motor control model", "motor_control"),
-            ("Path controller model", "path_controller"),
-        )
-    ),
+    # every module of every component except its FMU slave (added by _component_sections)
 ]
+
+
+FIRST_COMPONENTS = ("tricycle_plant", "motor_control", "path_controller")  # the paper's
+
+
+def _component_sections() -> list[tuple[str, str, None]]:
+    """The pure modules of the components (``model.py`` and the like, not ``slave.py``)."""
+    import pkgutil
+
+    import wmr_components
+
+    found = {m.name for m in pkgutil.iter_modules(wmr_components.__path__) if m.ispkg}
+    packages = [n for n in FIRST_COMPONENTS if n in found] + sorted(found - set(FIRST_COMPONENTS))
+    sections = []
+    for package in packages:
+        sub = importlib.import_module(f"wmr_components.{package}")
+        names = sorted(m.name for m in pkgutil.iter_modules(sub.__path__) if m.name != "slave")
+        for name in sorted(names, key=lambda n: n != "model"):
+            module = f"wmr_components.{package}.{name}"
+            sections.append((f"Components: `{module}`", module, None))
+    return sections
+
+
+SECTIONS += _component_sections()
 
 _ENTRY = re.compile(r"^    (\*{0,2}[A-Za-z_]\w*)(?: \([^)]*\))?:(?: (.*))?$")
 _SECTION_NAMES = ("Args", "Returns", "Raises", "Yields", "Example", "Examples", "Note")
@@ -100,12 +118,21 @@ class Item:
     owner: type | None = None  # the class of a method or property
 
 
+def _is_fmu_slave(obj: Any) -> bool:
+    """An FMU slave class: documented by its ports (the component's README), not here."""
+    try:
+        from pythonfmu import Fmi2Slave
+    except ImportError:  # pragma: no cover - pythonfmu is a dependency
+        return False
+    return inspect.isclass(obj) and issubclass(obj, Fmi2Slave)
+
+
 def _defined_here(module: Any) -> list[str]:
     names = []
     for name, obj in vars(module).items():
         if name.startswith("_") or not (inspect.isfunction(obj) or inspect.isclass(obj)):
             continue
-        if getattr(obj, "__module__", None) == module.__name__:
+        if getattr(obj, "__module__", None) == module.__name__ and not _is_fmu_slave(obj):
             names.append(name)
     return names
 

@@ -50,19 +50,32 @@ def test_everything_the_package_exports_is_on_the_page(gen_api):
     assert not missing, f"exported by wmr_cosim but not in docs/gen_api.py SECTIONS: {missing}"
 
 
-@pytest.mark.parametrize("module_name", MODEL_MODULES)
-def test_every_model_function_is_covered(gen_api, module_name):
-    module = importlib.import_module(module_name)
+def test_every_pure_module_of_every_component_is_on_the_page(gen_api):
+    """All of components/*/*.py except the FMU slaves (model functions, path geometry...)."""
+    from pythonfmu import Fmi2Slave
+
+    def is_slave(obj):
+        return issubclass(obj, Fmi2Slave)
+
+    on_page = {module for _title, module, _names in gen_api.SECTIONS}
+    expected = {
+        f"wmr_components.{path.parent.name}.{path.stem}"
+        for path in (ROOT / "components").glob("*/*.py")
+        if path.stem not in ("slave", "__init__")
+    }
+    assert set(MODEL_MODULES) <= expected
+    assert expected <= on_page, f"not documented: {sorted(expected - on_page)}"
     covered = {item.qualname for item in gen_api.items()}
-    public = [
-        name
-        for name, obj in vars(module).items()
-        if not name.startswith("_")
-        and (inspect.isfunction(obj) or inspect.isclass(obj))
-        and obj.__module__ == module_name
-    ]
-    assert public  # the module really has functions
-    assert {f"{module_name}.{name}" for name in public} <= covered
+    for module_name in sorted(expected):
+        module = importlib.import_module(module_name)
+        public = [
+            name
+            for name, obj in vars(module).items()
+            if not name.startswith("_")
+            and (inspect.isfunction(obj) or (inspect.isclass(obj) and not is_slave(obj)))
+            and obj.__module__ == module_name
+        ]
+        assert {f"{module_name}.{name}" for name in public} <= covered, module_name
 
 
 def test_the_checker_catches_what_it_should(gen_api):

@@ -483,7 +483,9 @@ def test_soak_1000_load_run_free_cycles_do_not_grow_memory_or_file_handles(built
     report = json.loads(proc.stdout.splitlines()[-1])
     assert report["cycles"] == 1000
     assert report["fd_growth"] <= 2, report
-    # growth between cycle 100 (warm) and the end; a leak of one FMU instance per cycle
-    # (~1 MB: interpreter objects, extraction buffers) would show as hundreds of MB
-    assert report["rss_growth_mb"] < 50, report
+    # growth between cycle 100 (warm) and the end. Measured: +3.4 MB over 900 cycles, nearly
+    # all pythonfmu 0.7's own leak (fmi2Instantiate keeps one list of the slave class's MRO,
+    # ~1 kB per instantiation); a leaked instance or extraction buffer would be far more
+    assert report["rss_growth_mb"] < 10, report
+    assert report["maps_end"] - report["maps_warm"] <= 5, report  # libraries are unloaded
     assert report["temp_dirs_left"] == 0, report

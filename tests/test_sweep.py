@@ -243,11 +243,14 @@ def test_random_draws_are_seeded_follow_their_distributions_and_extend(tmp_path,
         seed = 7
         samples = 400
         [random]
-        "plant.mass_platform" = {{ distribution = "uniform", low = 0.7, high = 1.3,
-                                   relative = true }}
         "plant.y0" = {{ distribution = "normal", mean = 0.05, std = 0.02, low = 0.0, high = 0.08 }}
         "path.k" = {{ distribution = "lognormal", median = 1.0, sigma = 0.3 }}
         "path.v_cruise" = {{ distribution = "choice", values = [0.1, 0.2], weights = [3, 1] }}
+        [random."plant.mass_platform"]
+        distribution = "uniform"
+        low = 0.7
+        high = 1.3
+        relative = true
         """
     runs = plan_runs(load_sweep(write(tmp_path / "r.toml", text)))
     n = len(runs)

@@ -28,7 +28,7 @@ import shutil
 import stat
 import zipfile
 from dataclasses import dataclass
-from pathlib import Path, PurePosixPath
+from pathlib import Path
 
 from wmr_cosim.errors import WmrCosimError
 
@@ -99,7 +99,7 @@ def _entry_problem(name: str) -> str | None:
         return "contains a colon (a drive letter or an alternate data stream)"
     if name.startswith("/"):
         return "is an absolute path"
-    if ".." in PurePosixPath(name).parts:
+    if ".." in name.split("/"):
         return "has a '..' component and would be written outside the extraction folder"
     return None
 
@@ -218,7 +218,7 @@ def safe_extract(
 
 
 def _extract_one(zf: zipfile.ZipFile, info: zipfile.ZipInfo, root: Path, path: Path) -> None:
-    parts = [p for p in PurePosixPath(info.filename).parts if p not in ("", ".")]
+    parts = [p for p in info.filename.split("/") if p not in ("", ".")]
     target = root.joinpath(*parts) if parts else root
     # Belt and braces: the checked name cannot leave root, and no link was created in it.
     if not os.path.realpath(target).startswith(str(root) + os.sep) and target != root:

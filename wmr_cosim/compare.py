@@ -297,8 +297,6 @@ def parse_swap(text: str, instances: Sequence[str] | None = None) -> tuple[str, 
                 raise ScenarioError(f"{where}: FMU file {str(path)!r} not found")
             value = str(path.resolve())
         swap[key] = value
-    if not swap and not params:
-        raise ScenarioError(f"{where}: nothing to change")
     if not label:
         label = "+".join(Path(v).stem for v in swap.values()) or ",".join(params)
     return label, Variant(swap, params)
@@ -367,6 +365,14 @@ def prepare(
         if lost:
             fmu = Path(config.fmu).name if config.fmu.endswith(".fmu") else config.fmu
             notes.append(f"{inst} ({fmu}) has no {', '.join(lost)}: the scenario's values dropped")
+    for key in variant.params:  # the variant's own values must exist: say so before running
+        inst, _, var = key.partition(".")
+        config = s.instances.get(inst)
+        if config is None:
+            continue  # configure() names it below
+        if config.ports.get(var, var) not in _variables_of(config.fmu, s, fmu_dir):
+            fmu = Path(config.fmu).name if config.fmu.endswith(".fmu") else config.fmu
+            raise ScenarioError(f"{key}: instance '{inst}' ({fmu}) has no variable '{var}'")
     s = configure(s, params={**drop, **variant.params})
     return s, notes
 

@@ -90,6 +90,10 @@ def run_monolithic(scenario: Scenario, rtol: float = 1e-10, atol: float = 1e-12)
     mp = {**_defaults(MOTOR_PORTS), **inst["motor"].parameters}
     has_path = "path" in roles
     cp = {**_defaults(PATH_PORTS), **(inst["path"].parameters if has_path else {})}
+    if int(cp.get("path_type", 0)) != 0:
+        raise ScenarioError(
+            "monolithic reference: only the straight line (path_type 0) is supported"
+        )
     # component features this reference does not model: refuse rather than ignore them
     if int(cp["path_type"]) != 0:
         raise ScenarioError("monolithic reference: only the straight line (path_type 0)")
@@ -122,7 +126,14 @@ def run_monolithic(scenario: Scenario, rtol: float = 1e-10, atol: float = 1e-12)
         )
         e_y_dot = path_model.cross_track_rate(s[plant_model.IV], e_th)
         alpha_ref = path_model.steering_command(
-            e_y, e_y_dot, s[plant_model.IV], gains, cp["l"], cp["v_min"], cp["alpha_max"]
+            e_y,
+            e_y_dot,
+            s[plant_model.IV],
+            gains,
+            cp["l"],
+            cp["v_min"],
+            cp["alpha_max"],
+            approach_angle=cp["approach_angle"],
         )
         return {
             "alpha_ref": alpha_ref,

@@ -100,7 +100,7 @@ _SWEEP_KEYS = {
     "seed": int,
     "timeout": float,
 }
-_METRICS_KEYS = {"names", "path", "plant"}
+_METRICS_KEYS = {"names", "path", "motor", "plant"}
 _OUTPUT_KEYS = {"keep_results", "keep_worst", "plots"}
 _MAX_REDRAWS = 10_000  # draws of a truncated normal before giving up (bounds far in a tail)
 _SERVER_START_TIMEOUT = 120.0  # s for a run server to import the master and say it is ready
@@ -133,8 +133,8 @@ class RandomSpec:
     args: Mapping[str, Any]
     relative: bool = False
 
-    def draw(self, rng: Any, where: str) -> Any:
-        """One value drawn with the NumPy generator ``rng``."""
+    def draw(self, rng: Any) -> Any:
+        """One value drawn with the NumPy generator ``rng`` (ValueError if none can be)."""
         a = self.args
         if self.distribution == "uniform":
             return float(rng.uniform(a["low"], a["high"]))
@@ -144,9 +144,7 @@ class RandomSpec:
                 value = float(rng.normal(a["mean"], a["std"]))
                 if low <= value <= high:
                     return value
-            raise ScenarioError(
-                f"no draw fell inside [{low}, {high}] in {_MAX_REDRAWS} tries", field=where
-            )
+            raise ValueError(f"no draw fell inside [{low}, {high}] in {_MAX_REDRAWS} tries")
         if self.distribution == "lognormal":
             return float(a["median"] * math.exp(a["sigma"] * rng.standard_normal()))
         values = a["values"]
@@ -161,8 +159,9 @@ class RunSpec:
 
     ``values`` maps each varied key to the value applied (absolute, after a relative factor);
     ``sample`` is the random draw's number (None in grid mode). ``scenario`` is the run's
-    scenario with every FMU resolved to a file, or None if it could not be made (then
-    ``error`` says why, and the run is recorded as failed without being sent anywhere).
+    scenario, or None if it could not be made (then ``error`` says why, and the run is
+    recorded as failed without being sent anywhere); ``fmus`` the FMU file of each instance;
+    ``notes`` what a swap changed (parameters the swapped-in FMU does not have).
     """
 
     index: int
@@ -171,6 +170,8 @@ class RunSpec:
     values: dict[str, Any]
     scenario: Scenario | None = field(default=None, repr=False, compare=False)
     error: str | None = None
+    fmus: dict[str, Path] = field(default_factory=dict, repr=False, compare=False)
+    notes: tuple[str, ...] = ()
 
 
 @dataclass
@@ -215,9 +216,8 @@ class Sweep:
         return n_grid * (self.samples or 1) if self.mode == "random" else n_grid
 
 
-def _where(table: str, key: str | None = None, sub: str | None = None) -> str:
-    text = table if key is None else f"{table}.{json.dumps(key)}"
-    return text if sub is None else f"{text}.{sub}"
+def _where(table: str, key: str) -> str:
+    return f"{table}.{json.dumps(key)}"  # as TOML writes a dotted key: random."plant.mass"
 
 
 def _number(value: Any, file: Path, where: str, *, positive: bool = False) -> float:
@@ -484,20 +484,28 @@ def _apply_settings(base: Scenario, scenario: dict, parameters: dict, file: Path
             )
         changes[SCENARIO_FIELDS[key]] = value
     for key in parameters:
-        _classify(key, base, file, _where("parameters", key))
-        if "." not in key or key.partition(".")[0] not in base.instances:
-            raise ScenarioError("expected instance.variable", file=file, field=f"parameters.{key}")
+        inst, dot, var = key.partition(".")
+        if not (dot and var) or inst not in base.instances:
+            raise ScenarioError(
+                f"expected instance.variable with an instance of {sorted(base.instances)}",
+                file=file,
+                field=_where("parameters", key),
+            )
     try:
         return configure(base, params=parameters, **changes)
     except ScenarioError as err:
         raise ScenarioError(str(err), file=file) from None
 
 
-def _default_roles(base: Scenario) -> dict[str, Any]:
-    """path_metrics keywords for the base: the instances of our components, the voltage feeds."""
-    path = next((i.name for i in base.instances.values() if i.component == "PathController"), None)
+def _default_roles(base: Scenario) -> dict[str, str]:
+    """The instances the metrics read (``wmr_cosim.compare.Roles``): our plant and path
+    controller, and whatever feeds the plant's drive voltage; else the paper's names."""
     plant = next((i.name for i in base.instances.values() if i.component == "TricyclePlant"), None)
-    return {"path": path or "path", "plant": plant or "plant"}
+    plant = plant or "plant"
+    path = next((i.name for i in base.instances.values() if i.component == "PathController"), None)
+    feeds = {dst: src for src, dst in base.connections}
+    motor = feeds.get(f"{plant}.u_drive", "motor.u_drive").partition(".")[0]
+    return {"path": path or "path", "motor": motor, "plant": plant}
 
 
 def load_sweep(path: str | Path) -> Sweep:
@@ -506,7 +514,7 @@ def load_sweep(path: str | Path) -> Sweep:
     Args:
         path: the sweep file; its ``base`` is relative to the file's folder.
     """
-    from .metrics import METRICS
+    from .compare import COLUMNS as METRICS  # the metrics of `wmr-cosim compare`
     from .scenario import load_scenario
 
     file = Path(path)
@@ -601,7 +609,7 @@ def load_sweep(path: str | Path) -> Sweep:
                 field=f"metrics.names[{i}]",
             )
     roles = _default_roles(base)
-    for key in ("path", "plant"):
+    for key in ("path", "motor", "plant"):
         if key in metrics_table:
             value = metrics_table[key]
             if value not in base.instances:
@@ -611,11 +619,6 @@ def load_sweep(path: str | Path) -> Sweep:
                     field=f"metrics.{key}",
                 )
             roles[key] = value
-    # the armature voltages are whatever the scenario connects to the plant's inputs
-    feeds = {dst: src for src, dst in base.connections}
-    voltages = {m: feeds.get(f"{roles['plant']}.u_{m}") for m in ("drive", "steer")}
-    if all(voltages.values()):
-        roles["voltages"] = voltages
 
     output = _table(data, "output", _OUTPUT_KEYS, file)
     keep = output.get("keep_results", [])
@@ -733,16 +736,22 @@ class _Resolver:
             self._identity[path] = self._builder.built_hash(path) or _sha256_file(path)
         return self._identity[path]
 
-    def start_value(self, path: Path, variable: str) -> Any:
-        """The start value an FMU declares for a variable (None: none declared)."""
+    def _variables(self, path: Path) -> dict[str, Any]:
         import fmpy
 
         if path not in self._md:
-            self._md[path] = fmpy.read_model_description(str(path), validate=False)
-        for v in self._md[path].modelVariables:
-            if v.name == variable:
-                return v.start
-        return None
+            md = fmpy.read_model_description(str(path), validate=False)
+            self._md[path] = {v.name: v for v in md.modelVariables}
+        return self._md[path]
+
+    def variables(self, path: Path) -> set[str]:
+        """The names of an FMU's variables."""
+        return set(self._variables(path))
+
+    def start_value(self, path: Path, variable: str) -> Any:
+        """The start value an FMU declares for a variable (None: none declared)."""
+        v = self._variables(path).get(variable)
+        return None if v is None else v.start
 
 
 def _stable_int(text: str) -> int:
@@ -762,7 +771,10 @@ def _draws(sweep: Sweep, sample: int) -> dict[str, tuple[Any, bool]]:
     out = {}
     for key, spec in sweep.random.items():
         seq = np.random.SeedSequence(sweep.seed, spawn_key=(sample, _stable_int(key)))
-        out[key] = (spec.draw(np.random.default_rng(seq), _where("random", key)), spec.relative)
+        try:
+            out[key] = (spec.draw(np.random.default_rng(seq)), spec.relative)
+        except ValueError as err:
+            raise ScenarioError(str(err), file=sweep.path, field=_where("random", key)) from None
     return out
 
 
@@ -811,22 +823,22 @@ def plan_runs(
         combos = [(None, p) for p in points]
     else:  # sample-major: more samples later append runs and keep the numbers of the others
         combos = [(s, {**p, **_draws(sweep, s)}) for s in range(sweep.samples or 0) for p in points]
-    checked: set[str] = set()
+    prepared: dict[str, tuple[dict[str, Any], tuple[str, ...]]] = {}
     runs = []
     for index, (sample, raw) in enumerate(combos):
         choices = {inst: value for key, (value, _) in raw.items() if (inst := _fmu_key(key, base))}
         paths = {**base_paths, **{i: resolver.path(_fmu_name(v)) for i, v in choices.items()}}
-        combo = json.dumps({k: v for k, v in sorted(choices.items())}, sort_keys=True)
-        if combo not in checked:
-            _check_combination(sweep, resolver, choices, paths)
-            checked.add(combo)
-        values, scenario, error = {}, None, None
-        try:
-            values = _applied_values(sweep, resolver, raw, choices, paths)
-            scenario = _run_scenario(base, values, choices, paths)
+        combo = json.dumps(choices, sort_keys=True)
+        if combo not in prepared:  # once per choice of FMUs: what changes, and is it sound
+            prepared[combo] = _choice_parameters(sweep, resolver, choices, paths)
+            _check_combination(sweep, resolver, choices, prepared[combo][0], paths)
+        choice_params, notes = prepared[combo]
+        values = _applied_values(sweep, resolver, raw, choice_params, paths)
+        scenario, error = None, None
+        try:  # a value the scenario refuses (e.g. a base step off the time grid): this run fails
+            scenario = _run_scenario(base, values, choices, choice_params)
         except WmrCosimError as err:
             error = str(err)
-            values = values or {k: v for k, (v, _) in raw.items()}
         ident = {
             "context": context,
             "fmus": {k: resolver.identity(p) for k, p in sorted(paths.items())},
@@ -835,29 +847,49 @@ def plan_runs(
         }
         blob = json.dumps(ident, sort_keys=True, default=repr).encode()
         run_id = hashlib.sha256(blob).hexdigest()[:12]
-        runs.append(RunSpec(index, run_id, sample, values, scenario, error))
+        runs.append(RunSpec(index, run_id, sample, values, scenario, error, paths, notes))
     return runs
 
 
-def _choice_parameters(base: Scenario, choices: Mapping[str, Any]) -> dict[str, Any]:
-    """``configure`` params of the FMU choices: their ``unset`` (None) and ``parameters``."""
+def _choice_parameters(
+    sweep: Sweep, resolver: _Resolver, choices: Mapping[str, Any], paths: Mapping[str, Path]
+) -> tuple[dict[str, Any], tuple[str, ...]]:
+    """What FMU choices change in the parameters (``configure`` params, None = removed), and
+    notes on it. As ``wmr-cosim compare`` does, a swapped-in FMU loses the base scenario's
+    values of variables it does not have; a choice table then sets and unsets its own."""
     params: dict[str, Any] = {}
+    notes = []
     for inst, value in choices.items():
+        config = sweep.base.instances[inst]
+        known = resolver.variables(paths[inst])
+        lost = sorted(v for v in config.parameters if config.ports.get(v, v) not in known)
+        if lost:
+            notes.append(
+                f"{inst} ({_label(value)}) has no {', '.join(lost)}: the base scenario's "
+                "values are not set for it"
+            )
+        params.update({f"{inst}.{var}": None for var in lost})
         if isinstance(value, dict):
             params.update({f"{inst}.{var}": None for var in value["unset"]})
             params.update({f"{inst}.{var}": v for var, v in value["parameters"].items()})
-    return params
+    return params, tuple(notes)
 
 
 def _base_value(
-    sweep: Sweep, resolver: _Resolver, target: str, choices: Mapping[str, Any], paths
+    sweep: Sweep,
+    resolver: _Resolver,
+    target: str,
+    choice_params: Mapping[str, Any],
+    paths: Mapping[str, Path],
 ) -> Any:
     """What a parameter is in a run before the sweep varies it: the FMU choice's value, the
     base scenario's, or the FMU's start value (None if it declares none)."""
     inst, _, var = target.partition(".")
-    choice = _choice_parameters(sweep.base, {inst: choices[inst]}) if inst in choices else {}
-    # a choice's entry wins, even None (unset): then the FMU's start value applies
-    value = choice[target] if target in choice else sweep.base.instances[inst].parameters.get(var)
+    # the choice's entry wins, even None (removed): then the FMU's start value applies
+    if target in choice_params:
+        value = choice_params[target]
+    else:
+        value = sweep.base.instances[inst].parameters.get(var)
     if value is None:
         start = resolver.start_value(paths[inst], var)
         value = None if start is None else _typed_start(start)
@@ -868,7 +900,7 @@ def _applied_values(
     sweep: Sweep,
     resolver: _Resolver,
     raw: Mapping[str, tuple[Any, bool]],
-    choices: Mapping[str, Any],
+    choice_params: Mapping[str, Any],
     paths: Mapping[str, Path],
 ) -> dict[str, Any]:
     """Absolute values: a relative factor times the base value (see :func:`_base_value`)."""
@@ -883,7 +915,7 @@ def _applied_values(
             if base_value is None:  # record_interval not set: it is the base step
                 base_value = sweep.base.base_step
         else:
-            base_value = _base_value(sweep, resolver, target, choices, paths)
+            base_value = _base_value(sweep, resolver, target, choice_params, paths)
         if isinstance(base_value, bool) or not isinstance(base_value, int | float):
             raise ScenarioError(
                 f"relative = true needs a numeric base value, but {target} is {base_value!r} "
@@ -899,42 +931,58 @@ def _run_scenario(
     base: Scenario,
     values: Mapping[str, Any],
     choices: Mapping[str, Any],
-    paths: Mapping[str, Path],
+    choice_params: Mapping[str, Any],
 ) -> Scenario:
-    """The scenario of one run: the values applied, every instance's FMU a resolved file."""
+    """The scenario of one run: FMUs swapped (by component name or absolute path, as the
+    metrics want to know our components), the choices' parameters, then the values."""
     from .api import configure
 
-    params, changes = _choice_parameters(base, choices), {}
+    params, changes = dict(choice_params), {}
     for key, value in values.items():
         head, _, rest = key.partition(".")
         if _fmu_key(key, base):
-            continue  # in paths and choices already
+            continue  # in choices
         if head == "scenario" and head not in base.instances:
             changes[SCENARIO_FIELDS[rest]] = value
         else:
             params[key] = value  # after the choices' parameters: a varied value wins
-    return configure(base, params=params, swap={k: str(p) for k, p in paths.items()}, **changes)
+    swap = {inst: _fmu_name(value) for inst, value in choices.items()}
+    return configure(base, params=params, swap=swap, **changes)
+
+
+def _with_fmus(scenario: Scenario, fmus: Mapping[str, str | Path]) -> Scenario:
+    """The scenario with each instance's FMU given as a file: what a worker runs, without
+    resolving or building anything."""
+    instances = {
+        name: dataclasses.replace(inst, fmu=str(fmus[name]))
+        for name, inst in scenario.instances.items()
+    }
+    return dataclasses.replace(scenario, instances=instances)
 
 
 def _check_combination(
-    sweep: Sweep, resolver: _Resolver, choices: Mapping[str, Any], paths: Mapping[str, Path]
+    sweep: Sweep,
+    resolver: _Resolver,
+    choices: Mapping[str, Any],
+    choice_params: Mapping[str, Any],
+    paths: Mapping[str, Path],
 ) -> None:
     """Check the base scenario with these FMU choices, the varied parameters at base values."""
     params: dict[str, Any] = {}
     for key in sweep.keys:
         kind, target = _classify(key, sweep.base, sweep.path, key)
         if kind == "parameter":
-            value = _base_value(sweep, resolver, target, choices, paths)
+            value = _base_value(sweep, resolver, target, choice_params, paths)
             params[target] = 0.0 if value is None else value  # unknown: the check says so
     try:
-        scenario = _run_scenario(sweep.base, params, choices, paths)
+        scenario = _with_fmus(_run_scenario(sweep.base, params, choices, choice_params), paths)
         with scenario.cosimulation(rebuild=False) as sim:
             sim.check()
     except WmrCosimError as err:
         what = ", ".join(f"instances.{i}.fmu = {_label(v)}" for i, v in choices.items())
         hint = (
-            " (a table {fmu = ..., parameters = {...}, unset = [...]} sets or removes the "
-            "instance's parameters for one FMU choice, see docs/sweeps.md)"
+            " (a choice table {fmu = ..., parameters = {...}, unset = [...]} sets or removes "
+            "the instance's parameters for one FMU, see docs/sweeps.md)"
             if choices
             else ""
         )
@@ -1000,7 +1048,7 @@ def _serve() -> None:
     logging.basicConfig(
         level=logging.WARNING, stream=sys.stderr, format="%(name)s: %(levelname)s: %(message)s"
     )
-    from . import master, metrics  # noqa: F401  imported once, not per run
+    from . import compare, master  # noqa: F401  imported once, not per run
 
     tasks = sys.stdin.buffer
     _send(answers, {"ready": os.getpid()})
@@ -1014,17 +1062,19 @@ def _serve() -> None:
 
 def _execute(task: dict[str, Any]) -> dict[str, Any]:
     """Run one co-simulation (in a run server) and return what the table needs."""
+    from .compare import Roles, variant_metrics
     from .errors import FMUError
-    from .metrics import path_metrics
 
     started = time.perf_counter()
     reply: dict[str, Any] = {"status": "ok", "error": None, "metrics": {}, "t_end": None}
     result = None
     try:
-        sim = task["scenario"].cosimulation(rebuild=False, fmu_logging=task["fmu_logging"])
-        with sim:
+        scenario = task["scenario"]
+        runnable = _with_fmus(scenario, task["fmus"])
+        with runnable.cosimulation(rebuild=False, fmu_logging=task["fmu_logging"]) as sim:
             result = sim.run()
-        reply["metrics"] = path_metrics(result, **task["roles"])
+        # from the scenario as written: the eq. (12) metric needs to know our path controller
+        reply["metrics"] = variant_metrics(result, scenario, Roles(**task["roles"]))
     except WmrCosimError as err:
         reply.update(status="error", error=str(err))
         if err.result is not None:  # the rows computed before the failure
@@ -1050,6 +1100,7 @@ class _Server:
         self.proc: subprocess.Popen | None = None
         self._lock = threading.Lock()
         self._expired = False
+        self._aborted = False  # the sweep is being stopped: start nothing, run nothing
 
     def _start(self) -> None:
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
@@ -1074,10 +1125,18 @@ class _Server:
                 + " | ".join(_tail(self.log_path, 0, 5))
             )
 
-    def run(self, task: dict[str, Any], timeout: float | None) -> dict[str, Any]:
-        """Send one run and wait for its answer; a crash or a timeout becomes the answer."""
+    def run(self, task: dict[str, Any], timeout: float | None) -> dict[str, Any] | None:
+        """Send one run and wait for its answer; a crash or a timeout becomes the answer.
+
+        Returns None if the server was aborted (the run did not happen).
+        """
+        if self._aborted:
+            return None
         if self.proc is None or self.proc.poll() is not None:
             self._start()
+        if self._aborted:  # stopped while it was starting
+            self.kill()
+            return None
         assert self.proc is not None and self.proc.stdin is not None
         try:
             offset = self.log_path.stat().st_size
@@ -1105,6 +1164,9 @@ class _Server:
             if self._expired:  # answered just as the timer fired: it is being killed anyway
                 self.kill()
             return reply
+        if self._aborted:  # killed by abort(): not a crash of the run
+            self.proc = None
+            return None
         wall = time.monotonic() - started
         code = self.proc.wait()
         stack = _stack(self.log_path, offset)
@@ -1138,6 +1200,11 @@ class _Server:
                 except OSError:
                     pass
             self.kill()
+
+    def abort(self) -> None:
+        """Stop for good: kill the process; a run in progress returns None."""
+        self._aborted = True
+        self.kill()
 
     def kill(self) -> None:
         """Kill the server process (ours, by its handle) if it runs."""
@@ -1220,13 +1287,13 @@ class _LocalBackend:
         return self._pool.submit(self._run, task)
 
     def _run(self, task: dict[str, Any]) -> dict[str, Any] | None:
-        if self.stopping.is_set():
-            return None
         server = getattr(self._local, "server", None)
         if server is None:
-            with self._lock:
+            with self._lock:  # so that close(abort=True) sees every server
                 server = _Server(self.log_dir / f"worker-{len(self._servers)}.log")
                 self._servers.append(server)
+                if self.stopping.is_set():
+                    server.abort()
             self._local.server = server
         return server.run(task, self.timeout)
 
@@ -1240,9 +1307,11 @@ class _LocalBackend:
 
     def close(self, abort: bool = False) -> None:
         if abort:
-            self.stopping.set()
-            for server in list(self._servers):
-                server.kill()
+            with self._lock:
+                self.stopping.set()
+                servers = list(self._servers)
+            for server in servers:
+                server.abort()
         self._pool.shutdown(wait=True, cancel_futures=abort)
         for server in self._servers:
             server.close()
@@ -1257,7 +1326,8 @@ _FMU_CACHE_LOCK = threading.Lock()
 def _dask_run(
     task: dict[str, Any], fmus: dict[str, str], blobs: dict[str, bytes], timeout: float | None
 ) -> dict[str, Any]:
-    """The function a Dask worker runs for one run: FMUs from ``blobs``, then a run server."""
+    """The function a Dask worker runs for one run: FMU files from ``blobs`` (``task["fmus"]``
+    maps instances to digests), then the run in this thread's run server."""
     import tempfile
 
     user = os.getuid() if hasattr(os, "getuid") else 0
@@ -1273,12 +1343,7 @@ def _dask_run(
                     tmp.write_bytes(blobs[digest])
                     os.replace(tmp, path)
                 _FMU_CACHE[digest] = path
-    scenario = task["scenario"]
-    instances = {
-        n: dataclasses.replace(i, fmu=str(_FMU_CACHE[task["fmu_digests"][n]]))
-        for n, i in scenario.instances.items()
-    }
-    task = {**task, "scenario": dataclasses.replace(scenario, instances=instances)}
+    task = {**task, "fmus": {n: str(_FMU_CACHE[d]) for n, d in task["fmus"].items()}}
     server = getattr(_DASK_LOCAL, "server", None)
     if server is None:
         log_path = root / "logs" / f"server-{os.getpid()}-{threading.get_ident()}.log"
@@ -1319,17 +1384,12 @@ class _DaskBackend:
         self.fmus: dict[str, str] = {}
         blobs: dict[str, bytes] = {}
         self.digests: dict[str, str] = {}
-        for run in runs:
-            if run.scenario is None:
-                continue
-            for inst in run.scenario.instances.values():
-                path = Path(inst.fmu)
-                if str(path) not in self.digests:
-                    data = path.read_bytes()
-                    digest = hashlib.sha256(data).hexdigest()
-                    self.digests[str(path)] = digest
-                    self.fmus[digest] = path.name
-                    blobs[digest] = data
+        for path in {str(p) for run in runs for p in run.fmus.values()}:
+            data = Path(path).read_bytes()
+            digest = hashlib.sha256(data).hexdigest()
+            self.digests[path] = digest
+            self.fmus[digest] = Path(path).name
+            blobs[digest] = data
         [self.blobs] = self.client.scatter([blobs], broadcast=True)
         self._token = os.urandom(4).hex()
         self._futures: list[Any] = []
@@ -1341,10 +1401,10 @@ class _DaskBackend:
         return f"the Dask cluster at {self.address} ({n} workers, {threads} threads)"
 
     def submit(self, task: dict[str, Any]):
-        digests = {n: self.digests[str(Path(i.fmu))] for n, i in task["scenario"].instances.items()}
+        digests = {name: self.digests[path] for name, path in task["fmus"].items()}
         future = self.client.submit(
             _dask_run,
-            {**task, "fmu_digests": digests},
+            {**task, "fmus": digests},
             self.fmus,
             self.blobs,
             self.timeout,
@@ -1364,6 +1424,10 @@ class _DaskBackend:
             return future.result()
         except KilledWorker as err:  # the Dask worker itself died running it, again and again
             return {"status": "crashed", "error": f"Dask: {err}"}
+        except Exception as err:  # the cluster, not the run: stop (the finished runs are kept)
+            raise WmrCosimError(
+                f"the Dask cluster at {self.address} failed: {type(err).__name__}: {err}"
+            ) from err
 
     def close(self, abort: bool = False) -> None:
         if abort and self._futures:
@@ -1568,10 +1632,13 @@ def run_sweep(
 
     todo = [r for r in runs if not done(r)]
     skipped = len(runs) - len(todo)
+    notes = list(dict.fromkeys(note for run in runs for note in run.notes))
+    for note in notes:
+        say(f"note: {note}")
     backend = None
     try:
         if todo:
-            backend = _make_backend(scheduler, workers, out, timeout, todo)
+            backend = _make_backend(scheduler, workers, out, timeout, runs, todo)
             say(
                 f"sweep {sweep.name}: {len(runs)} runs, {skipped} done before, {len(todo)} to "
                 f"run on {backend.describe()}"
@@ -1582,7 +1649,7 @@ def run_sweep(
         # worst runs that finished in an earlier call, when their data was not kept
         extra = keeper.missing()
         if extra:
-            backend = backend or _make_backend(scheduler, workers, out, timeout, extra)
+            backend = backend or _make_backend(scheduler, workers, out, timeout, runs, extra)
             say(f"running {len(extra)} of the worst runs again for their full results")
             _execute_runs(sweep, extra, keeper, backend, store, fmu_logging, progress)
         keeper.prune()
@@ -1612,7 +1679,8 @@ def run_sweep(
         files=[table],
     )
     summary = out / "sweep.json"
-    summary.write_text(json.dumps(_summary(sweep, outcome, scheduler, workers), indent=2) + "\n")
+    info = {**_summary(sweep, outcome, scheduler, workers), "notes": notes}
+    summary.write_text(json.dumps(info, indent=2) + "\n")
     outcome.files.append(summary)
     outcome.files += sorted(keeper.files())
     if plots if plots is not None else sweep.plots:
@@ -1625,10 +1693,12 @@ def _make_backend(
     workers: int | None,
     out: Path,
     timeout: float | None,
+    runs: Sequence[RunSpec],
     todo: Sequence[RunSpec],
 ):
+    """The Dask backend (FMUs of all ``runs`` shipped), or local workers, no more than needed."""
     if scheduler is not None:
-        return _DaskBackend(scheduler, timeout, todo)
+        return _DaskBackend(scheduler, timeout, runs)
     n = min(workers or _default_workers(), sum(1 for r in todo if r.scenario is not None) or 1)
     return _LocalBackend(n, out / "logs", timeout)
 
@@ -1646,6 +1716,28 @@ class _Keeper:
         self.store = store
         self.out = out
         self.keep = set(sweep.keep_results)
+        self._worst: list[tuple[float, str]] = []  # (badness, run id), worst first
+        for run_id in self.runs:
+            record = store.records.get(run_id)
+            if record is not None:
+                self._rank(run_id, record)
+
+    def _rank(self, run_id: str, record: dict[str, Any]) -> bool:
+        """Enter a finished run in the worst list; True if it is among the worst now."""
+        if self.sweep.keep_worst is None:
+            return False
+        count, metric = self.sweep.keep_worst
+        self._worst = [item for item in self._worst if item[1] != run_id]  # a run done again
+        if record["status"] != "ok":
+            return False
+        value = record.get("metrics", {}).get(metric)
+        badness = math.inf if value is None or math.isnan(value) else value
+        if len(self._worst) == count and badness <= self._worst[-1][0]:
+            return False
+        self._worst.append((badness, run_id))
+        self._worst.sort(key=lambda item: item[0], reverse=True)
+        del self._worst[count:]
+        return True
 
     def listed(self, run: RunSpec) -> bool:
         """In ``keep_results``."""
@@ -1660,29 +1752,11 @@ class _Keeper:
         record = self.store.records.get(run.run_id) or {}
         return bool(record.get("csv")) and (self.out / record["csv"]).is_file()
 
-    def worst(self) -> list[str]:
-        """Run ids of the current ``keep_worst`` runs."""
-        if self.sweep.keep_worst is None:
-            return []
-        count, metric = self.sweep.keep_worst
-
-        def badness(run_id: str) -> float:
-            value = self.store.records[run_id].get("metrics", {}).get(metric)
-            return math.inf if value is None or math.isnan(value) else value
-
-        ok = [i for i in self.runs if self.store.records.get(i, {}).get("status") == "ok"]
-        return sorted(ok, key=badness, reverse=True)[:count]
-
     def save(self, run: RunSpec, record: dict[str, Any], data: Any) -> None:
-        """Write the run's results if they are wanted now (sets ``record["csv"]``)."""
-        if data is None:
+        """Rank a finished run and write its results if they are wanted (``record["csv"]``)."""
+        among_worst = self._rank(run.run_id, record)
+        if data is None or not (self.listed(run) or among_worst):
             return
-        if not self.listed(run):
-            if record["status"] != "ok" or self.sweep.keep_worst is None:
-                return
-            self.store.records[run.run_id] = record  # ranked with the others (added next)
-            if run.run_id not in self.worst():
-                return
         from .results import Result
 
         path = _result_file(self.out, run)
@@ -1692,11 +1766,11 @@ class _Keeper:
 
     def missing(self) -> list[RunSpec]:
         """Worst runs without a results file (finished in an earlier call)."""
-        return [self.runs[i] for i in self.worst() if not self.has_csv(self.runs[i])]
+        return [self.runs[i] for _, i in self._worst if not self.has_csv(self.runs[i])]
 
     def prune(self) -> None:
         """Remove the results files of runs neither listed nor among the worst any more."""
-        wanted = set(self.worst())
+        wanted = {run_id for _, run_id in self._worst}
         for run_id, run in self.runs.items():
             record = self.store.records.get(run_id)
             if record and record.get("csv") and not self.listed(run) and run_id not in wanted:
@@ -1755,6 +1829,7 @@ def _execute_runs(
                 "index": run.index,
                 "run_id": run.run_id,
                 "scenario": run.scenario,
+                "fmus": {name: str(path) for name, path in run.fmus.items()},
                 "roles": sweep.roles,
                 "keep": keeper.wants_data(run),
                 "fmu_logging": fmu_logging,
@@ -1772,7 +1847,7 @@ def _execute_runs(
 def _summary(
     sweep: Sweep, outcome: SweepOutcome, scheduler: str | None, workers: int | None
 ) -> dict[str, Any]:
-    from .metrics import METRICS
+    from .compare import COLUMNS as METRICS
 
     units = {m: METRICS[m][0] for m in sweep.metrics}
     units.update({"t_end": "s", "wall_time": "s"})
@@ -1816,7 +1891,7 @@ def plot_sweep(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .metrics import METRICS
+    from .compare import COLUMNS as METRICS
 
     done = [(r, records[r.index]) for r in runs if r.index in records]
     ok = [(r, rec) for r, rec in done if rec["status"] == "ok"]

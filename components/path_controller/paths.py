@@ -61,6 +61,9 @@ SEARCH_SPACING = 0.01
 # branches at the same distance go to the one the vehicle is heading along.
 HEADING_WEIGHT = 0.05
 
+# Largest parameter step [m of chord] of the spline's arc-length table (the figure-eight's
+# is 5 mm): the Hermite interpolation s -> u is then accurate to ~1e-12 m.
+TABLE_SPACING = 0.002
 # 5-point Gauss-Legendre nodes and weights on [-1, 1]
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
 
@@ -200,7 +203,13 @@ class Path:
 
 
 class Line(Path):
-    """The straight line through (x0, y0) [m] with heading ``heading`` [rad] (the paper's)."""
+    """The straight line through (x0, y0) with heading ``heading`` (the paper's path).
+
+    Args:
+        x0: x of its origin point, s = 0 [m].
+        y0: y of its origin point [m].
+        heading: direction of travel theta_r [rad].
+    """
 
     closed = False
     length = math.inf
@@ -239,9 +248,15 @@ class Line(Path):
 
 
 class Circle(Path):
-    """Circle of centre (cx, cy) [m] and radius [m]; direction +1 counter-clockwise, -1 clockwise.
+    """Circle of centre (cx, cy) and radius R, travelled counter- or clockwise.
 
     s = 0 where the path heads along +x: at (cx, cy - R) for +1, (cx, cy + R) for -1.
+
+    Args:
+        cx: x of the centre [m].
+        cy: y of the centre [m].
+        radius: R [m], > 0.
+        direction: +1 counter-clockwise (k_r = 1/R), -1 clockwise (k_r = -1/R).
     """
 
     closed = True
@@ -333,8 +348,8 @@ class _ParametricPath(Path):
         """Curve parameter u at arc lengths s in [0, length].
 
         Cubic Hermite interpolation of the table (u_j, s_j) with the exact slopes
-        du/ds = 1 / |c'(u_j)|: with the table's spacing (a few mm) its error is far below
-        1e-9 m in s, and every point it gives lies exactly on the curve.
+        du/ds = 1 / |c'(u_j)|: with the table's spacing (a few mm) its error is below
+        1e-10 m in s (unit speed to 1e-8), and every point it gives lies exactly on the curve.
 
         Args:
             s: arc lengths [m], within [0, length].
@@ -383,6 +398,13 @@ class Lemniscate(_ParametricPath):
 
     x = cx + a sin(u) / (1 + cos^2 u), y = cy - direction a sin(u) cos(u) / (1 + cos^2 u),
     u in [0, 2 pi); s = 0 at the centre.
+
+    Args:
+        a: half-width [m] (centre to the end of a lobe), > 0.
+        cx: x of the centre (the crossing) [m].
+        cy: y of the centre [m].
+        direction: +1: the right lobe counter-clockwise (heading -45 degrees at s = 0);
+            -1: the mirror image about y = cy.
     """
 
     closed = True
@@ -469,14 +491,16 @@ class Spline(_ParametricPath):
             self._my.tolist(),
         )
         self._px, self._py = pts[:, 0].tolist(), pts[:, 1].tolist()
-        per = 64  # table intervals per spline segment; the knots are table nodes
+        # table intervals of at most TABLE_SPACING, at least 64 per segment; the knots are
+        # table nodes
+        counts = [max(64, math.ceil(c / TABLE_SPACING)) for c in chords]
         grid = [
-            np.linspace(a, b, per, endpoint=False)
-            for a, b in zip(self.knots[:-1], self.knots[1:], strict=True)
+            np.linspace(a, b, n, endpoint=False)
+            for a, b, n in zip(self.knots[:-1], self.knots[1:], counts, strict=True)
         ]
         self._tabulate(np.concatenate([*grid, self.knots[-1:]]))
         #: arc length [m] at each waypoint
-        self.knot_s = self._s[::per].copy()
+        self.knot_s = self._s[np.concatenate(([0], np.cumsum(counts)))].copy()
         sx, sy, _, _ = self._on_curve(np.array([0.0, self.length]))
         self._ends = ((float(sx[0]), float(sy[0])), (float(sx[1]), float(sy[1])))
 

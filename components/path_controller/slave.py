@@ -92,15 +92,17 @@ class PathController(ComponentSlave):
             )
         self._path = tracking.make_path("PathController", self)
         self._tracker = tracking.Tracker(self._path)
-        self._located: tuple[tuple[float, float, float], paths.PathPoint] | None = None
+        self._located: tuple[tuple[float, ...], paths.PathPoint] | None = None
 
     def _locate(self) -> paths.PathPoint | None:
         """Projection of the current (x, y) on a curved path (None on the line: closed form)."""
         if isinstance(self._path, paths.Line):
             return None
-        key = (self.x, self.y, self.theta)
+        # a pure function of the inputs and the committed arc length (which is in the key),
+        # so that setting an input back restores the outputs bit for bit
+        key = (self.x, self.y, self.theta, self._tracker.s)
         if self._located is None or self._located[0] != key:
-            self._located = (key, self._tracker.locate(*key))
+            self._located = (key, self._tracker.locate(*key[:3]))
         return self._located[1]
 
     def _compute_outputs(self) -> dict[str, float]:

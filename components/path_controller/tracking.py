@@ -168,7 +168,11 @@ def make_path(owner: str, values: Any) -> paths.Path:
 
 
 class Tracker:
-    """Projection of a moving point on a path, with the last arc length as state."""
+    """Projection of a moving point on a path, with the last arc length as state.
+
+    Args:
+        path: the path to project on.
+    """
 
     def __init__(self, path: paths.Path):
         self.path = path
@@ -185,7 +189,11 @@ class Tracker:
         return self.path.project(x, y, self.s, heading)
 
     def commit(self, point: paths.PathPoint) -> None:
-        """Keep ``point`` as the last projection (called once per communication step)."""
+        """Keep ``point`` as the last projection (called once per communication step).
+
+        Args:
+            point: the projection to keep.
+        """
         self.s = point.s
 
     def state(self) -> dict[str, Any]:
@@ -193,7 +201,11 @@ class Tracker:
         return {"s": self.s}
 
     def restore(self, state: dict[str, Any]) -> None:
-        """Inverse of :meth:`state`."""
+        """Inverse of :meth:`state`.
+
+        Args:
+            state: what :meth:`state` returned.
+        """
         self.s = None if state["s"] is None else float(state["s"])
 
 
@@ -240,6 +252,9 @@ class PathFollower(ComponentSlave):
     path in :meth:`_points` (always ``"rear"``, the guide point R, whose errors are the
     outputs). Each point has its own :class:`Tracker`, committed once per communication step
     with the inputs at its start, and saved with the FMU state.
+
+    Args:
+        **kwargs: pythonfmu's instance arguments (``instance_name``, ``resources``, ...).
     """
 
     DEFAULT_STOP_TIME = 20.0
@@ -271,13 +286,17 @@ class PathFollower(ComponentSlave):
         self._check_gains()
         self._path = make_path(self.modelName, self)
         self._trackers = {name: Tracker(self._path) for name in self._points()}
-        self._located: dict[str, tuple[tuple[float, float, float], paths.PathPoint]] = {}
+        self._located: dict[str, tuple[tuple[float | None, ...], paths.PathPoint]] = {}
 
     def _locate(self, name: str, key: tuple[float, float, float]) -> paths.PathPoint:
-        """Projection of a point (cached while the inputs do not change; no side effect)."""
+        """Projection of a point, a pure function of the point and the committed arc length
+        (cached while neither changes), so that setting an input back restores the outputs
+        bit for bit."""
+        tracker = self._trackers[name]
+        full = (*key, tracker.s)
         hit = self._located.get(name)
-        if hit is None or hit[0] != key:
-            hit = (key, self._trackers[name].locate(*key))
+        if hit is None or hit[0] != full:
+            hit = (full, tracker.locate(*key))
             self._located[name] = hit
         return hit[1]
 
