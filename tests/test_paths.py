@@ -9,6 +9,7 @@ its speed, circles by hand.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,6 +19,8 @@ from scipy.special import gamma
 
 from wmr_components.path_controller import model, paths, tracking
 from wmr_components.path_controller.slave import PathController
+from wmr_cosim.errors import ScenarioError
+from wmr_cosim.scenario import load_scenario
 
 # --- circle --------------------------------------------------------------------------------
 
@@ -330,3 +333,66 @@ def test_path_controller_stops_at_the_end_of_the_spline():
 def test_path_controller_rejects_bad_path_parameters(parameters, message):
     with pytest.raises(ValueError, match=message):
         controller(**parameters)
+
+
+# --- scenarios and runs in the master ------------------------------------------------------
+
+REPO = Path(__file__).resolve().parent.parent
+NEW_SCENARIOS = (
+    "circle",
+    "figure_eight",
+    "waypoints",
+    "load_step",
+    "mass_plus30",
+    "mass_minus30",
+    "steer_inertia_x3",
+    "friction_x2",
+)
+
+
+@pytest.mark.parametrize("name", NEW_SCENARIOS)
+def test_new_scenarios_load(name):
+    scenario = load_scenario(REPO / "scenarios" / f"{name}.toml")
+    assert scenario.name == name
+
+
+def test_waypoint_file_parameter_is_resolved_next_to_the_scenario(tmp_path):
+    scenario = load_scenario(REPO / "scenarios" / "waypoints.toml")
+    value = scenario.instances["path"].parameters["waypoints_file"]
+    assert Path(value).is_absolute() and Path(value).name == "waypoints_course.csv"
+    text = (REPO / "scenarios" / "waypoints.toml").read_text()
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace('"waypoints_course.csv"', '"nowhere.csv"'))
+    with pytest.raises(ScenarioError, match="waypoints_file: file .*nowhere.csv' not found"):
+        load_scenario(bad)
+    bad.write_text(text.replace('{ file = "waypoints_course.csv" }', '{ name = "x" }'))
+    with pytest.raises(ScenarioError, match="expected a number, boolean, string or"):
+        load_scenario(bad)
+
+
+def test_spline_course_stops_at_its_end_in_the_master(built_fmus):
+    import wmr_cosim
+
+    waypoints = [(0.0, 0.0), (0.5, 0.0), (1.0, 0.2)]
+    result = wmr_cosim.simulate(
+        REPO / "scenarios" / "waypoints.toml",
+        params={"path.waypoints": "0 0; 0.5 0; 1 0.2", "plant.y0": 0.0},
+        stop_time=12.0,
+    )
+    length = paths.Spline(waypoints).length
+    # braking at 0.05 m/s^2 from 0.167 m/s: stopped within a few mm of the end
+    assert abs(result["path.e_x"][-1] - length) < 5e-3
+    assert abs(result["plant.v"][-1]) < 1e-4 and result["path.v_ref"][-1] == 0.0
+    assert np.max(np.abs(result["path.e_y"])) < 0.02
+
+
+def test_figure_eight_through_the_crossing_in_the_master(built_fmus):
+    import wmr_cosim
+
+    result = wmr_cosim.simulate(REPO / "scenarios" / "figure_eight.toml", stop_time=36.0)
+    s = result["path.e_x"]
+    half = paths.Lemniscate(2.0).length / 2
+    assert s[-1] > half + 0.5  # past the crossing (at 31 s)
+    assert np.max(np.abs(np.diff(s))) < 0.01  # 10 ms records: no jump between branches
+    after = result.time > 10.0
+    assert np.max(np.abs(result["path.e_y"][after])) < 0.01

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from wmr_cosim.compare import COLUMNS
 from wmr_cosim.errors import ScenarioError
 from wmr_cosim.metrics import METRICS, path_metrics
 from wmr_cosim.results import Result
@@ -282,7 +283,8 @@ def test_robustness_sweep_file_pairs_both_controllers_on_the_same_plants(built_f
             k: v for k, v in second.values.items() if k.startswith("plant.")
         }
     assert runs[0].values["instances.motor.fmu"] == "MotorControl"
-    assert runs[1].values["instances.motor.fmu"]["label"] == "PIMotorControl"
+    assert runs[1].values["instances.motor.fmu"] == "PIMotorControl"
+    assert runs[1].notes  # its motor.ka is not set
     mass = [r.values["plant.mass_platform"] for r in runs]
     assert min(mass) >= 0.7 * 22.0 and max(mass) <= 1.3 * 22.0  # +-30 % on the FMU's 22 kg
     inertia = [r.values["plant.inertia_front"] for r in runs]
@@ -314,7 +316,7 @@ def test_local_sweep_writes_the_table_plots_and_results_of_chosen_runs(tmp_path,
     rows = table(out / "sweep.csv")
     assert [r["status"] for r in rows] == ["ok"] * 4
     assert list(rows[0])[:5] == ["run", "run_id", "status", "path.k", "plant.mass_platform"]
-    assert set(METRICS) <= set(rows[0])
+    assert set(COLUMNS) <= set(rows[0])  # the metrics of `wmr-cosim compare`
     assert float(rows[1]["plant.mass_platform"]) == 1.3 * 22.0
     # rows: k = 0.5 with both masses, then k = 2; a faster path loop (k = 2 1/s) leaves a
     # smaller cross-track error after 1 s, whatever the mass
@@ -455,15 +457,29 @@ def test_fmu_swap_variation_runs_both_controllers(tmp_path, built_fmus):
         [scenario]
         stop_time = 0.5
         [grid]
-        "instances.motor.fmu" = ["MotorControl", {{ fmu = "PIMotorControl", unset = ["ka"] }}]
+        "instances.motor.fmu" = [
+            "MotorControl",
+            "PIMotorControl",
+            {{ fmu = "PIMotorControl", label = "PI slow", parameters = {{ kv = 10.0 }} }},
+        ]
         """
-    outcome = run_sweep(write(tmp_path / "s.toml", text), tmp_path / "out", progress=False)
+    lines = []
+    outcome = run_sweep(
+        write(tmp_path / "s.toml", text), tmp_path / "out", progress=False, echo=lines.append
+    )
     rows = table(tmp_path / "out" / "sweep.csv")
-    assert [r["instances.motor.fmu"] for r in rows] == ["MotorControl", "PIMotorControl"]
-    assert outcome.counts["ok"] == 2
-    assert rows[0]["rms_steering_command"] != rows[1]["rms_steering_command"]
+    assert [r["instances.motor.fmu"] for r in rows] == ["MotorControl", "PIMotorControl", "PI slow"]
+    assert outcome.counts["ok"] == 3
+    assert len({r["rms_steering_command"] for r in rows}) == 3
+    # as `wmr-cosim compare` does: the base's motor.ka is not set on PIMotorControl, said once
+    assert [line for line in lines if "has no ka" in line] == [
+        "note: motor (PIMotorControl) has no ka: the base scenario's values are not set for it",
+        "note: motor (PI slow) has no ka: the base scenario's values are not set for it",
+    ]
+    assert json.loads((tmp_path / "out" / "sweep.json").read_text())["notes"]
     assert (tmp_path / "out" / "vs_instances.motor.fmu.png").is_file()
-    # without removing ka (PIMotorControl has none) the sweep fails before running
+    # a parameter the chosen FMU does not have fails the sweep before running
+    bad = text.replace("kv = 10.0", "no_such_gain = 1.0")
     with pytest.raises(ScenarioError) as info:
-        plan_runs(load_sweep(write(tmp_path / "t.toml", text.replace(', unset = ["ka"]', ""))))
-    assert "PIMotorControl" in str(info.value) and "ka" in str(info.value)
+        plan_runs(load_sweep(write(tmp_path / "t.toml", bad)))
+    assert "PI slow" in str(info.value) and "no_such_gain" in str(info.value)

@@ -393,6 +393,7 @@ def configure(
     Raises:
         ScenarioError: an unknown instance, a value of the wrong type, a time setting that
             does not fit the grid; the message names the keyword and the entry.
+        FMULoadError: a swapped-in ``.fmu`` file does not exist.
     """
     s = _as_scenario(scenario)
     instances = {name: copy.deepcopy(inst) for name, inst in s.instances.items()}

@@ -87,6 +87,12 @@ EXTRA_METRICS: dict[str, tuple[str, str]] = {
         "rad",
         "largest |alpha - alpha*|: steering angle vs the reference model of eq. (9)",
     ),
+    "max_steer_speed_model_error": (
+        "rad/s",
+        "largest |Omega_steer - Omega*_steer|: steering motor vs the reference model of eq. (8)",
+    ),
+    "peak_drive_voltage": ("V", "largest |u_drive| commanded"),
+    "peak_steer_voltage": ("V", "largest |u_steer| commanded"),
     "max_dev_eq12": (
         "m",
         "largest |e_y - e_y,ref|, e_y,ref the triple-pole solution of eq. (12) from the run's "
@@ -404,10 +410,20 @@ def variant_metrics(result: Result, scenario: Scenario, roles: Roles = Roles()) 
             f"{roles.motor}.omega_drive_model",
         ),
         "max_steer_model_error": (f"{roles.plant}.alpha", f"{roles.motor}.alpha_model"),
+        "max_steer_speed_model_error": (
+            f"{roles.plant}.omega_steer",
+            f"{roles.motor}.omega_steer_model",
+        ),
     }.items():
         value = pair(a, b)
         if value is not None:
             out[name] = value
+    for name, column in (
+        ("peak_drive_voltage", f"{roles.motor}.u_drive"),
+        ("peak_steer_voltage", f"{roles.motor}.u_steer"),
+    ):
+        if column in result:
+            out[name] = float(np.max(np.abs(result[column])))
     path_inst = scenario.instances.get(roles.path)
     if (
         path_inst is not None

@@ -86,6 +86,14 @@ def run_monolithic(scenario: Scenario, rtol: float = 1e-10, atol: float = 1e-12)
     """Integrate the scenario's system in one process; columns named like the co-simulation."""
     roles = _roles(scenario)
     inst = {role: scenario.instances[name] for role, name in roles.items()}
+    for role, ports in (("plant", PLANT_PORTS), ("motor", MOTOR_PORTS), ("path", PATH_PORTS)):
+        if role in inst:
+            unknown = sorted(set(inst[role].parameters) - set(_defaults(ports)))
+            if unknown:
+                raise ScenarioError(
+                    f"monolithic reference: instance {roles[role]!r} has no variable "
+                    f"{', '.join(unknown)}"
+                )
     pp = {**_defaults(PLANT_PORTS), **inst["plant"].parameters}
     mp = {**_defaults(MOTOR_PORTS), **inst["motor"].parameters}
     has_path = "path" in roles

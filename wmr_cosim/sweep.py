@@ -68,7 +68,10 @@ __all__ = [
     "Sweep",
     "SweepOutcome",
     "add_subcommand",
+    "default_out_dir",
     "load_sweep",
+    "plan_runs",
+    "plot_sweep",
     "run_sweep",
 ]
 
@@ -134,7 +137,11 @@ class RandomSpec:
     relative: bool = False
 
     def draw(self, rng: Any) -> Any:
-        """One value drawn with the NumPy generator ``rng`` (ValueError if none can be)."""
+        """One value of the distribution (ValueError if none can be drawn).
+
+        Args:
+            rng: a NumPy ``Generator``.
+        """
         a = self.args
         if self.distribution == "uniform":
             return float(rng.uniform(a["low"], a["high"]))
@@ -811,6 +818,11 @@ def plan_runs(
     here, with the sweep file named. A bad value of one run (outside the FMU's declared
     range, say) only fails that run.
 
+    Args:
+        sweep: the loaded sweep file.
+        build: build stale component FMUs first.
+        log: callable for the build's messages, or None for silence.
+
     Returns:
         A list of :class:`RunSpec`, run number = position.
     """
@@ -1444,19 +1456,25 @@ class _RunStore:
 
     def __init__(self, path: Path):
         self.path = path
-        self.records: dict[str, dict[str, Any]] = {}
-        self.bad_lines = 0
+        self.records, self.bad_lines = self.read(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh = path.open("a", encoding="utf-8")
+
+    @staticmethod
+    def read(path: Path) -> tuple[dict[str, dict[str, Any]], int]:
+        """Run id -> its last record, and the number of unreadable lines (none: no file)."""
+        records: dict[str, dict[str, Any]] = {}
+        bad = 0
         if path.is_file():
             for line in path.read_text(encoding="utf-8").splitlines():
                 if not line.strip():
                     continue
                 try:
                     record = json.loads(line)
-                    self.records[record["run_id"]] = record  # the last line of an id wins
+                    records[record["run_id"]] = record  # the last line of an id wins
                 except (ValueError, KeyError, TypeError):
-                    self.bad_lines += 1  # cut short by a crash of the parent: run again
-        path.parent.mkdir(parents=True, exist_ok=True)
-        self._fh = path.open("a", encoding="utf-8")
+                    bad += 1  # cut short by a crash of the parent: that run runs again
+        return records, bad
 
     def add(self, record: dict[str, Any]) -> None:
         self.records[record["run_id"]] = record
@@ -1552,6 +1570,15 @@ class SweepOutcome:
         return sum(n for status, n in self.counts.items() if status != "ok")
 
 
+def default_out_dir(sweep: Sweep) -> Path:
+    """``results/sweeps/<name>`` (relative to the current folder, as ``wmr-cosim run``).
+
+    Args:
+        sweep: the sweep (its ``name``).
+    """
+    return Path("results") / "sweeps" / sweep.name
+
+
 def _default_workers() -> int:
     try:
         return max(1, len(os.sched_getaffinity(0)))
@@ -1613,7 +1640,7 @@ def run_sweep(
     if timeout is not None and not timeout > 0:
         raise WmrCosimError(f"--timeout must be a positive number of seconds, got {timeout!r}")
     say = echo or (lambda text: None)
-    out = Path(out_dir) if out_dir is not None else Path("results") / "sweeps" / sweep.name
+    out = Path(out_dir) if out_dir is not None else default_out_dir(sweep)
     out.mkdir(parents=True, exist_ok=True)
     started = time.monotonic()
 
@@ -1883,6 +1910,13 @@ def plot_sweep(
     metric against each varied key; failed runs as red crosses on the axis). Runs are
     coloured by the first varied key that is not numeric (e.g. a swapped FMU), if any.
 
+    Args:
+        sweep: the sweep.
+        runs: its runs (:func:`plan_runs`).
+        records: run number -> the run's record (as in ``runs.jsonl``); runs without one
+            are left out.
+        out_dir: folder of the PNG files.
+
     Returns:
         The PNG files written.
     """
@@ -1994,23 +2028,20 @@ def plot_sweep(
 def _cmd_sweep(args: argparse.Namespace) -> int:
     sweep = load_sweep(args.sweep)
     echo = None if args.quiet else print
+    out = Path(args.out) if args.out else default_out_dir(sweep)
     if args.dry_run:
         runs = plan_runs(sweep)
-        out = Path(args.out or Path("results") / "sweeps" / sweep.name)
-        store = _RunStore(out / "runs.jsonl") if (out / "runs.jsonl").is_file() else None
+        records, _ = _RunStore.read(out / "runs.jsonl")
         print(f"sweep {sweep.name}: {len(runs)} runs ({sweep.mode})")
         for run in runs:
-            record = store.records.get(run.run_id) if store else None
-            state = record["status"] if record else "to do"
+            state = records[run.run_id]["status"] if run.run_id in records else "to do"
             values = ", ".join(f"{k} = {_cell(v)}" for k, v in run.values.items())
             print(f"  {run.index:4d} {run.run_id} {state:8s} {values}")
-        if store:
-            store.close()
         return 0
     try:
         outcome = run_sweep(
             sweep,
-            args.out,
+            out,
             workers=args.workers,
             scheduler=args.scheduler,
             timeout=args.timeout,
@@ -2021,7 +2052,6 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             echo=echo,
         )
     except KeyboardInterrupt:
-        out = Path(args.out or Path("results") / "sweeps" / sweep.name)
         print(
             f"wmr-cosim sweep: interrupted; the finished runs are kept in {out / 'runs.jsonl'} "
             "and the same command goes on from there",
@@ -2041,7 +2071,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def add_subcommand(subparsers: Any) -> None:
-    """Register ``wmr-cosim sweep`` (called by :mod:`wmr_cosim.cli`)."""
+    """Register ``wmr-cosim sweep`` (called by :mod:`wmr_cosim.cli`).
+
+    Args:
+        subparsers: the ``add_subparsers()`` object of the ``wmr-cosim`` parser.
+    """
     p = subparsers.add_parser(
         "sweep",
         help="run a scenario many times over a grid or random draws (docs/sweeps.md)",
