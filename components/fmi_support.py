@@ -23,6 +23,7 @@ This module is bundled into each FMU inside a package whose name is unique to th
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import ctypes
 import math
@@ -163,10 +164,9 @@ class ComponentSlave(Fmi2Slave):
             if not self._initialized:
                 # initialization mode: outputs follow the start values and parameters set so
                 # far (hosts such as libcosim propagate values in this mode)
-                try:
+                # a half-set parameter combination may not check yet; it is checked on exit
+                with contextlib.suppress(ValueError):
                     self._setup()
-                except ValueError:
-                    pass  # a half-set parameter combination; it is checked on exit
             self._output_cache = self._compute_outputs()
         return self._output_cache[name]
 

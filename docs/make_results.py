@@ -19,8 +19,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = ROOT / "scenarios"
 
@@ -110,7 +108,7 @@ def study_paths(st: Study) -> str:
         "PurePursuit": Variant(swap={"path": "PurePursuit"}),
         "Stanley": Variant(swap={"path": "Stanley"}),
     }
-    summary = {}
+    summary, stops = {}, {}
     for key, title in (
         ("circle", "Circle, R = 1 m, start 5 cm outside"),
         ("figure_eight", "Figure-eight (lemniscate of Bernoulli, a = 2 m), start 5 cm off"),
@@ -136,6 +134,11 @@ def study_paths(st: Study) -> str:
                 )
             )
             summary[(key, run.label)] = m
+            if key == "waypoints":
+                from wmr_components.path_controller import paths
+
+                course = paths.make_path(3, waypoints_file=str(SCENARIOS / "waypoints_course.csv"))
+                stops[run.label] = float(run.result["path.e_x"][-1]) - course.length
         text += [
             f"### {title}\n",
             f"`wmr-cosim compare scenarios/{key}.toml --swap path=PurePursuit "
@@ -163,10 +166,15 @@ def study_paths(st: Study) -> str:
             f"{label} {_fmt(summary[('figure_eight', label)]['rms_cross_track'], 1e3)} mm"
             for label in ("PathController", "PurePursuit", "Stanley")
         )
-        + " (figure-eight); the feed-forward of `PathController` lags the curvature by the "
-        "steering loop's 1/kp = 0.33 s. Pure pursuit and Stanley command more steering "
-        "(they saturate at alpha_max = 0.5 rad in the approach) and settle faster from the "
-        "initial offset.\n"
+        + " (figure-eight). Pure pursuit, whose goal point lies ahead on the path, meets "
+        "curvature changes early; the path controller's feed-forward atan(l k_r) is taken at "
+        "R's own projection and reaches the wheel through the steering loop's lag "
+        "1/kp = 0.33 s, consistent with its few millimetres where the curvature changes "
+        "fastest (the crossing). In the approach from the initial offset pure pursuit and "
+        "Stanley command more steering than eq. (13) (circle, spline) and pure pursuit "
+        "settles faster. At the end of the spline all three stop on the last waypoint: "
+        + ", ".join(f"{label} {_fmt(d, 1e3)} mm" for label, d in stops.items())
+        + " past it along the path (braking at 0.05 m/s^2).\n"
     )
     return "\n".join(text)
 
@@ -275,7 +283,9 @@ def study_path_level(st: Study) -> tuple[str, dict]:
         "e_y'0 = 0.043 m/s, k = 1 1/s) with the plant off its nominal values, the "
         "controllers tuned for the nominal plant. max abs(e_y - eq. (12)) is the distance "
         "from the designed triple-pole response; the speed error is v - v_ref; the drive "
-        "and steering deviations are from the reference models (8) and (9).\n",
+        "and steering deviations are from the reference models (8) and (9) (alpha* is first "
+        "order, the real steering loop second order, eq. (11): about 25 mrad of the steering "
+        "deviation is in the design itself).\n",
     ]
     head = (
         "plant",
@@ -385,104 +395,128 @@ def conclusions(fig3: dict, claim: dict, eight: dict) -> str:
     """The statement on acceleration feedback vs PI, worded from the numbers."""
     af, pi, pig = "acceleration feedback", "PI", "PI, loop gain of (7)"
     conds = [c for _, c in CLAIM_SCENARIOS]
-    speed_ratio = [
-        _ratio(claim[(c, pi)]["max_speed_error"], claim[(c, af)]["max_speed_error"]) for c in conds
-    ]
-    drive_ratio = [
-        _ratio(claim[(c, pi)]["max_drive_model_error"], claim[(c, af)]["max_drive_model_error"])
-        for c in conds
-    ]
-    dev_af = [claim[(c, af)]["max_dev_eq12"] for c in conds]
-    dev_pi = [claim[(c, pi)]["max_dev_eq12"] for c in conds]
-    load = "15 N load from t = 1 s"
-    x3 = "steering inertia x3"
-    steer_ratio_fig3 = {
-        c: _ratio(
-            fig3[(c, pi)]["max_steer_speed_model_error"],
-            fig3[(c, af)]["max_steer_speed_model_error"],
-        )
-        for c in ("nominal", x3, "steering friction x2")
-    }
-    path_same = max(dev_pi) < SAME * max(dev_af) + 1e-3
+    load, x3 = "15 N load from t = 1 s", "steering inertia x3"
+
+    def worst(label: str, metric: str) -> float:
+        return max(claim[(c, label)][metric] for c in conds)
+
+    def ratios(metric: str) -> list[float]:
+        return [_ratio(claim[(c, pi)][metric], claim[(c, af)][metric]) for c in conds]
+
+    def fig3_dev(cond: str, label: str) -> float:
+        return fig3[(cond, label)]["max_steer_speed_model_error"]
+
+    speed, drive = ratios("max_speed_error"), ratios("max_drive_model_error")
     lines = ["## 4. What the runs show about acceleration feedback versus PI\n"]
+
+    stiffer = min(speed) > SAME and min(drive) > SAME
     lines.append(
-        f"- **The velocity loops.** With acceleration feedback the drive speed stays within "
-        f"{_fmt(max(claim[(c, af)]['max_speed_error'] for c in conds), 1e3)} mm/s of its "
-        f"command in every case; the PI tuned to the same bandwidth lets it deviate "
-        f"{_fmt(min(speed_ratio), digits=2)} to {_fmt(max(speed_ratio), digits=2)} times more "
-        f"(under the 15 N load {_fmt(claim[(load, pi)]['max_speed_error'], 1e3)} against "
-        f"{_fmt(claim[(load, af)]['max_speed_error'], 1e3)} mm/s, i.e. "
+        "- **The velocity loops.** With acceleration feedback the drive speed stays within "
+        f"{_fmt(worst(af, 'max_speed_error'), 1e3)} mm/s of its command in every case; the "
+        f"PI tuned to the same bandwidth deviates {_fmt(min(speed), digits=2)} to "
+        f"{_fmt(max(speed), digits=2)} times as much (under the 15 N load "
+        f"{_fmt(claim[(load, pi)]['max_speed_error'], 1e3)} against "
+        f"{_fmt(claim[(load, af)]['max_speed_error'], 1e3)} mm/s, "
         f"{_fmt(100 * claim[(load, pi)]['max_speed_error'] / 0.167, digits=2)} % against "
         f"{_fmt(100 * claim[(load, af)]['max_speed_error'] / 0.167, digits=2)} % of the "
-        f"speed), and the drive's deviation from its reference model (8) is "
-        f"{_fmt(min(drive_ratio), digits=2)} to {_fmt(max(drive_ratio), digits=2)} times "
-        "larger. This is the paper's claim, and it holds: the loop gain b ka (~280 1/s) "
-        "rejects loads, friction and inertia changes about ten times better than a loop "
-        "whose gain is only its bandwidth kv = 30 1/s."
-    )
-    nominal_better = (
-        fig3[("nominal", pi)]["max_steer_speed_model_error"]
-        < fig3[("nominal", af)]["max_steer_speed_model_error"]
-    )
-    lines.append(
-        "- **Following the reference model.** "
+        "speed), and the drive's deviation from its reference model (8) is "
+        f"{_fmt(min(drive), digits=2)} to {_fmt(max(drive), digits=2)} times as large. "
         + (
+            "For the motor loops the paper's claim holds: the loop gain b ka (~280 1/s) "
+            "rejects the load, friction and mass changes about ten times better than a loop "
+            "whose gain is its bandwidth kv = 30 1/s."
+            if stiffer
+            else "The two are within a factor "
+            f"{SAME} of each other here: the runs do not show the claimed advantage."
+        )
+    )
+
+    nominal_better = fig3_dev("nominal", pi) < fig3_dev("nominal", af)
+    turned = [c for c in (x3, "steering inertia x10") if fig3_dev(c, pi) > fig3_dev(c, af)]
+    kept = fig3_dev("steering friction x2", pi) < fig3_dev("steering friction x2", af)
+    text = "- **Following the reference model.** "
+    if nominal_better:
+        text += (
             "With the nominal plant the PI follows eq. (8) more closely than acceleration "
-            f"feedback ({_fmt(fig3[('nominal', pi)]['max_steer_speed_model_error'])} against "
-            f"{_fmt(fig3[('nominal', af)]['max_steer_speed_model_error'])} rad/s in Fig. 3): "
-            "its closed loop is exactly kv / (s + kv) by construction, eq. (7) only tends to it "
-            "for b ka >> kv. "
-            if nominal_better
-            else ""
+            f"feedback ({_fmt(fig3_dev('nominal', pi))} against "
+            f"{_fmt(fig3_dev('nominal', af))} rad/s after the step of Fig. 3): its closed "
+            "loop is exactly kv / (s + kv) by construction, eq. (7) only tends to it for "
+            "b ka >> kv. "
         )
-        + "Off nominal the ranking "
-        + ("turns" if steer_ratio_fig3[x3] > 1.0 else "stays")
-        + f": with threefold steering inertia the PI deviates "
-        f"{_fmt(fig3[(x3, pi)]['max_steer_speed_model_error'])} rad/s, acceleration feedback "
-        f"{_fmt(fig3[(x3, af)]['max_steer_speed_model_error'])} rad/s."
+    if turned:
+        text += (
+            f"With more steering inertia it is the other way round ({x3}: PI "
+            f"{_fmt(fig3_dev(x3, pi))}, acceleration feedback {_fmt(fig3_dev(x3, af))} rad/s): "
+            "the PI's bandwidth falls with b (to 10 1/s), eq. (7)'s much less. "
+        )
+    text += (
+        "Doubled steering friction changes neither"
+        + (" (the PI stays closer)." if kept else ".")
+        + " At ten times the steering inertia b ka falls to 29 1/s, below kv, and all three "
+        f"loops deviate alike ({_fmt(fig3_dev('steering inertia x10', af))}, "
+        f"{_fmt(fig3_dev('steering inertia x10', pi))} and "
+        f"{_fmt(fig3_dev('steering inertia x10', pig))} rad/s)."
     )
+    lines.append(text)
+
+    dev_af, dev_pi = worst(af, "max_dev_eq12"), worst(pi, "max_dev_eq12")
+    settle = max(
+        abs(claim[(c, pi)]["settling_time"] - claim[(c, af)]["settling_time"]) for c in conds
+    )
+    rms = [
+        eight[(c, lab)]["rms_cross_track"]
+        for c in ("nominal", "steering inertia x3")
+        for lab in (af, pi)
+    ]
+    path_same = dev_pi < SAME * dev_af + 1e-3 and max(rms) < SAME * min(rms)
     lines.append(
-        "- **Path tracking hardly depends on it.** "
-        + (
-            "The path-level numbers of the two are about the same: "
+        (
+            "- **Path tracking hardly depends on it.** "
             if path_same
-            else "At the path level acceleration feedback is clearly better: "
+            else "- **Path tracking depends on it.** "
         )
-        + f"the largest distance from the designed response (12) over all six cases is "
-        f"{_fmt(max(dev_af), 1e3)} mm with acceleration feedback and {_fmt(max(dev_pi), 1e3)} mm "
-        f"with the PI, against a 78 mm peak; the settling times differ by at most "
-        f"{_fmt(max(abs(claim[(c, pi)]['settling_time'] - claim[(c, af)]['settling_time']) for c in conds))} s; "
-        f"on the figure-eight the RMS cross-track errors are "
-        f"{_fmt(eight[('nominal', af)]['rms_cross_track'], 1e3)} and "
-        f"{_fmt(eight[('nominal', pi)]['rms_cross_track'], 1e3)} mm nominally and "
-        f"{_fmt(eight[(x3, af)]['rms_cross_track'], 1e3)} and "
-        f"{_fmt(eight[(x3, pi)]['rms_cross_track'], 1e3)} mm with threefold steering inertia. "
-        "The cascade's separation does this: the steering-angle loop (kp = 3 1/s) and the "
-        "path loop (k = 1 1/s) are ten and thirty times slower than either velocity loop, so "
-        "a velocity loop that is slower or stiffer by a factor of three leaves them almost "
-        "unchanged, and a speed error of a few per cent only rescales time along a straight "
-        "line. So for what the paper plots, a well-tuned PI is as good; the advantage of "
-        "acceleration feedback is in the motor loops themselves (speed under load, "
-        "reference-model following off nominal)."
+        + "The largest distance from the designed response (12) over the six Fig. 4 cases is "
+        f"{_fmt(dev_af, 1e3)} mm with acceleration feedback and {_fmt(dev_pi, 1e3)} mm with "
+        f"the PI, against a 78 mm peak; the settling times differ by at most {_fmt(settle)} s; "
+        f"on the figure-eight the RMS cross-track errors are {_fmt(rms[0], 1e3)} and "
+        f"{_fmt(rms[1], 1e3)} mm nominally, {_fmt(rms[2], 1e3)} and {_fmt(rms[3], 1e3)} mm "
+        "with threefold steering inertia. "
+        + (
+            "The cascade's separation does this: the steering-angle loop (kp = 3 1/s) and "
+            "the path loop (k = 1 1/s) are ten and thirty times slower than either velocity "
+            "loop, so a velocity loop three times slower or stiffer leaves them almost "
+            "unchanged, and a speed error of a few per cent only rescales time along the "
+            "path. For what the paper plots, the path errors, the PI tuned to the same "
+            "bandwidth is as good; the advantage of acceleration feedback is in the motor "
+            "loops themselves (speed under load, reference-model following off nominal)."
+            if path_same
+            else f"Acceleration feedback keeps the path closer to its design by more than "
+            f"a factor {SAME}."
+        )
     )
+
     hi = fig3[("nominal", pig)]
     lines.append(
-        "- **Where the robustness comes from.** A PI with the same gains as eq. (7) "
-        "(Kp = ka, Ki = ka kv) has the same characteristic polynomial and rejects the "
-        f"variations as well (speed error {_fmt(max(claim[(c, pig)]['max_speed_error'] for c in conds), 1e3)} "
-        "mm/s at worst), but it puts the proportional gain on the reference too: the "
-        f"0.5 rad/s step of Fig. 3 asks for {_fmt(300 * 0.5)} V and saturates the amplifier "
-        f"(peak {_fmt(hi['peak_steer_voltage'])} V against "
-        f"{_fmt(fig3[('nominal', af)]['peak_steer_voltage'])} V with eq. (7)), and it does "
-        f"not follow the reference model (deviation {_fmt(hi['max_steer_speed_model_error'])} "
-        "rad/s). Eq. (7) is that stiff loop with the reference entering through the "
-        "integral only (an I-P controller): the high loop gain for disturbances, the slow "
-        "reference model (8) for commands, no acceleration sensor."
+        "- **Where the robustness comes from.** A PI with the gains of eq. (7) "
+        "(Kp = ka, Ki = ka kv) has its characteristic polynomial and rejects the variations "
+        f"as well (speed error {_fmt(worst(pig, 'max_speed_error'), 1e3)} mm/s at worst), "
+        "but its proportional gain acts on the reference too: the 0.5 rad/s step of Fig. 3 "
+        f"asks for {_fmt(300 * 0.5)} V, the amplifier saturates (peak "
+        f"{_fmt(hi['peak_steer_voltage'])} V against "
+        f"{_fmt(fig3[('nominal', af)]['peak_steer_voltage'])} V with eq. (7)), and the "
+        "response is not the reference model (deviation "
+        f"{_fmt(hi['max_steer_speed_model_error'])} rad/s). Eq. (7) is that stiff loop with "
+        "the reference entering through the integral only (an I-P controller): high loop "
+        "gain against disturbances, the slow reference model (8) for commands, and no "
+        "acceleration sensor."
+    )
+    energy = max(
+        abs(claim[(c, pi)]["electrical_energy"] / claim[(c, af)]["electrical_energy"] - 1)
+        for c in conds
     )
     lines.append(
-        "- **Energy.** The electrical energy differs by less than "
-        f"{_fmt(100 * max(abs(claim[(c, pi)]['electrical_energy'] / claim[(c, af)]['electrical_energy'] - 1) for c in conds), digits=2)} % "
-        "between the two in every case: it is set by the load, not by the loop."
+        f"- **Energy.** The electrical energy of the two differs by {_fmt(100 * energy, digits=2)} "
+        "% at most: the load and the copper losses it causes set it, not the loop."
     )
     return "\n".join(lines) + "\n"
 

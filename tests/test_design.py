@@ -265,7 +265,10 @@ def test_sampled_model_reproduces_the_cosimulation(fig5_setup, algorithm, h, bui
     v_got = result["plant.v"] - fig5_setup.path["v_cruise"]
     v_lin = linear[:, labels.index("plant.v")]
     if algorithm == "jacobi":
-        assert np.max(np.abs(v_got - v_lin)) < 1e-4 * np.max(np.abs(v_got))
+        # plus the plant integrator's own error, within 1e-5 of the speed's range
+        # (ETDRK4 substeps, tests/test_plant.py and docs/model.md); measured 3e-7 m/s
+        integrator = 1e-5 * fig5_setup.path["v_cruise"]
+        assert np.max(np.abs(v_got - v_lin)) < 1e-4 * np.max(np.abs(v_got)) + integrator
     else:
         # Gauss-Seidel: the motor first steps after the plant, so its Omega(0) is the speed
         # at t1, not t0: the drive transient starts ~10 % larger. Its decay per period is

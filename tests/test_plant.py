@@ -392,14 +392,15 @@ def test_advance_matches_a_high_accuracy_reference(h, n):
         worst = np.maximum(worst, np.abs(np.array(state) - s_adv[k + 1]))
     ref_scale = np.max(np.abs(s_adv), axis=0)
     rel = worst / np.maximum(ref_scale, 1e-3)
-    # RK4 with substeps h_sub = max_stable_substep = 0.25 / (fastest rate, R/L here): local
-    # error ~ (h_sub lambda)^5 / 5! ~ 1e-5 of the electrical transient after each voltage
-    # jump, much less on v and alpha_dot and less again on the positions, which integrate
-    # it. Bounds: currents and rates 1e-4 relative, positions and angles 1e-8 relative
-    # (measured at h = 1 ms: currents 1.5e-5, alpha_dot 1e-7, positions/angles < 6e-10;
-    # longer steps are more accurate, fewer voltage jumps).
+    # ETDRK4 substeps h_sub = max_stable_substep = 0.25 / (fastest mechanical rate) = 1.3 ms:
+    # the currents' stiff part -(R/L) i is exact, the rest fourth order. What remains is the
+    # RK4 quadrature of the mechanical equations over the current's exponential transient
+    # after each voltage jump (R/L h_sub = 1.3): ~ (1.3)^5 / 2880 ~ 1e-3 of the torque impulse
+    # of that transient, integrated into the speeds and positions. Bounds: currents and rates
+    # 1e-4 relative, positions and angles 1e-5 relative (measured: currents < 1e-7, speeds
+    # and positions 5e-7 to 4e-6 at every h; the co-simulation's coupling error is ~1e-4).
     for name, r in zip(model.STATE_NAMES, rel, strict=True):
-        bound = 1e-4 if name in ("i_drive", "i_steer", "alpha_dot", "v") else 1e-8
+        bound = 1e-4 if name in ("i_drive", "i_steer", "alpha_dot", "v") else 1e-5
         assert r < bound, (name, r)
 
 

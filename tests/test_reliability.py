@@ -247,7 +247,7 @@ COMPONENT_CASES = {
     ),
     "plant_step_too_large": (
         "TricyclePlant", {}, {}, 1.0e6, "fmi2DoStep",
-        ["communication step size 1000000.0 s needs 4e+09 RK4 substeps", "smaller step"],
+        ["communication step size 1000000.0 s needs 7.69e+08 integrator substeps", "smaller step"],
     ),
     "plant_negative_step": (
         "TricyclePlant", {}, {}, -1e-3, "fmi2DoStep",

@@ -90,6 +90,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     numbers["wall_time_s"] = wall
     numbers["real_time_factor"] = (scenario.stop_time - scenario.start_time) / wall
     plots = [] if args.no_plot else robot.plot(result, scenario, out_dir)
+    adaptive = not args.monolithic and (args.algorithm or scenario.algorithm) == "adaptive"
+    if adaptive and not args.no_plot and (out_dir / "steps.csv").is_file():
+        from .adaptive import plot_steps  # the step log the adaptive run wrote next to the CSV
+
+        plots.append(plot_steps(out_dir / "steps.csv", out_dir / "steps.png"))
     (out_dir / "summary.json").write_text(json.dumps(numbers, indent=2) + "\n")
     _print(
         args, f"{scenario.name}: {mode}, {scenario.stop_time - scenario.start_time:g} s simulated"
@@ -187,7 +192,9 @@ def make_parser() -> argparse.ArgumentParser:
         help="run the monolithic reference (no FMI, scipy at tight tolerance)",
     )
     p.add_argument(
-        "--algorithm", choices=["gauss-seidel", "jacobi"], help="override the scenario's"
+        "--algorithm",
+        choices=["gauss-seidel", "jacobi", "adaptive"],
+        help="override the scenario's (adaptive: [scenario.adaptive], docs/scenarios.md)",
     )
     p.add_argument(
         "--log-level",

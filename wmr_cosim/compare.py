@@ -427,7 +427,7 @@ def variant_metrics(result: Result, scenario: Scenario, roles: Roles = Roles()) 
     path_inst = scenario.instances.get(roles.path)
     if (
         path_inst is not None
-        and path_inst.component == "PathController"
+        and path_inst.kind == "PathController"
         and int(path_inst.parameters.get("path_type", 0)) == 0
         and f"{roles.path}.e_y" in result
     ):

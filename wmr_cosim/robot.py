@@ -22,11 +22,17 @@ from .results import Result
 from .scenario import Scenario
 
 
+# instance names the paper's scenarios use; a swapped-in FMU with the same ports keeps them
+_CONVENTIONAL = {"TricyclePlant": "plant", "MotorControl": "motor", "PathController": "path"}
+
+
 def _role(scenario: Scenario, component: str) -> str | None:
+    """The instance playing ``component``'s part: by FMU, else by the conventional name."""
     for inst in scenario.instances.values():
         if inst.kind == component:
             return inst.name
-    return None
+    name = _CONVENTIONAL.get(component)
+    return name if name in scenario.instances else None
 
 
 def _param(scenario: Scenario, instance: str, ports, name: str) -> float:
@@ -39,11 +45,12 @@ def cross_track_reference(result: Result, scenario: Scenario) -> np.ndarray | No
 
     The start (e_y0, e_y'0, e_y''0) is read from the run at t0: e_y'0 = v sin(e_theta) and
     e_y''0 = v^2 cos(e_theta) tan(alpha) / l. Returns None unless the path controller runs
-    with triple-pole gains (gain_mode 0).
+    with triple-pole gains (gain_mode 0); eq. (12) is that controller's promise, not a
+    swapped-in one's.
     """
     path = _role(scenario, "PathController")
     plant = _role(scenario, "TricyclePlant")
-    if path is None or plant is None:
+    if path is None or plant is None or scenario.instances[path].kind != "PathController":
         return None
     if int(_param(scenario, path, PATH_PORTS, "gain_mode")) != 0:
         return None
@@ -71,7 +78,7 @@ def reference_path(scenario: Scenario, instance: str) -> path_paths.Path | None:
         instance: the path controller's instance name.
     """
     inst = scenario.instances.get(instance)
-    if inst is None or inst.component not in ("PathController", "PurePursuit", "Stanley"):
+    if inst is None or inst.kind not in ("PathController", "PurePursuit", "Stanley"):
         return None
     defaults = {p.name: p.start for p in PATH_PORTS if p.causality == "parameter"}
     values = {**defaults, **inst.parameters}

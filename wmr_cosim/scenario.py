@@ -34,12 +34,13 @@ _SCENARIO_KEYS = {
     "base_step": float,
     "algorithm": str,
     "record_interval": float,
+    "adaptive": dict,  # [scenario.adaptive], checked by wmr_cosim.adaptive.parse_adaptive
 }
 _INSTANCE_KEYS = {"fmu": str, "step_multiple": int, "parameters": dict, "ports": dict}
 _TOP_KEYS = {"scenario", "instances", "connections", "sources", "record", "plots"}
 _RECORD_KEYS = {"variables": list}
 _PLOT_KINDS = ("trajectory", "cross_track", "steering", "velocity_loop", "speed")
-ALGORITHMS = ("gauss-seidel", "jacobi")
+ALGORITHMS = ("gauss-seidel", "jacobi", "adaptive")
 
 
 @dataclass
@@ -99,6 +100,8 @@ class Scenario:
     record_interval: float | None = None
     record: list[str] | None = None
     plots: list[str] = field(default_factory=list)
+    # [scenario.adaptive]: wmr_cosim.adaptive.AdaptiveSettings (None: its defaults)
+    adaptive: Any = None
 
     def with_overrides(self, overrides: dict[str, Any]) -> Scenario:
         """A copy with ``instance.variable`` parameter/start values changed.
@@ -184,8 +187,8 @@ class Scenario:
             fmu_logging: FMU messages forwarded to Python logging (``"off"``, ``"error"``,
                 ``"warning"``, ``"info"``, ``"debug"``).
             rebuild: build stale component FMUs first.
-            algorithm: ``"gauss-seidel"`` or ``"jacobi"`` instead of the scenario's (None:
-                the scenario's).
+            algorithm: ``"gauss-seidel"``, ``"jacobi"`` or ``"adaptive"`` instead of the
+                scenario's (None: the scenario's).
             base_step: base step [s] instead of the scenario's (None: the scenario's).
         """
         from .master import Connection, CoSimulation, InstanceSpec
@@ -202,7 +205,17 @@ class Scenario:
             )
             for i in self.instances.values()
         ]
-        return CoSimulation(
+        make: Any = CoSimulation
+        extra: dict[str, Any] = {}
+        if (algorithm or self.algorithm) == "adaptive":
+            from .adaptive import AdaptiveCoSimulation, AdaptiveSettings
+
+            make = AdaptiveCoSimulation
+            settings = self.adaptive or AdaptiveSettings()
+            # the nominal table uses scenario names, the master the FMU's
+            nominal = {fmu_name(k): v for k, v in settings.nominal.items()}
+            extra["adaptive"] = replace(settings, nominal=nominal)
+        return make(
             specs,
             [Connection(fmu_name(s), fmu_name(t)) for s, t in self.connections],
             sources={fmu_name(k): v for k, v in self.sources.items()},
@@ -215,6 +228,7 @@ class Scenario:
             output_csv=output_csv,
             progress=progress,
             fmu_logging=fmu_logging,
+            **extra,
         )
 
 
@@ -336,6 +350,11 @@ def parse_scenario(data: dict[str, Any], path: Path | None = None) -> Scenario:
     algorithm = values.get("algorithm", "gauss-seidel")
     if algorithm not in ALGORITHMS:
         raise ScenarioError(f"{_where(path, 'scenario.algorithm')}: expected one of {ALGORITHMS}")
+    adaptive = None
+    if "adaptive" in values:
+        from .adaptive import parse_adaptive
+
+        adaptive = parse_adaptive(values["adaptive"], _where(path, "scenario.adaptive"))
 
     raw_instances = data.get("instances")
     if not isinstance(raw_instances, dict) or not raw_instances:
@@ -446,6 +465,7 @@ def parse_scenario(data: dict[str, Any], path: Path | None = None) -> Scenario:
         record_interval=values.get("record_interval"),
         record=record,
         plots=list(plots),
+        adaptive=adaptive,
     )
 
 

@@ -13,9 +13,12 @@ crossed (every grid point runs the same draws). ``wmr-cosim sweep FILE`` (or
 3. runs what ``OUT/runs.jsonl`` does not hold yet, on ``workers`` local worker processes
    or on the workers of a Dask cluster (``scheduler``), and appends one JSON line per
    finished run as it arrives;
-4. writes ``OUT/sweep.csv`` (one row per run: values, status, metrics of
-   :mod:`wmr_cosim.metrics`, error), ``OUT/sweep.json``, the summary plots, and the full
-   results of the runs asked for (``OUT/results/``).
+4. writes ``OUT/sweep.csv`` (one row per run: values, status, the metrics of
+   ``wmr-cosim compare`` (:data:`wmr_cosim.compare.COLUMNS`), error), ``OUT/sweep.json``,
+   the summary plots, and the full results of the runs asked for (``OUT/results/``).
+
+A swapped FMU (``"instances.NAME.fmu"``) does not get the base scenario's values of
+variables it lacks, as in ``wmr-cosim compare``; the sweep notes it once.
 
 Where runs execute. A run executes in a *run server*: a Python process started with this
 interpreter (``python -c "...sweep._serve()"``) that imports the master once and then runs
@@ -1191,6 +1194,8 @@ class _Server:
                 f"was stopped{where}",
                 "wall_time": wall,
             }
+        from .isolate import _signal_name  # here: it imports NumPy, the CLI need not
+
         how = f"was killed by {_signal_name(-code)}" if code < 0 else f"exited with status {code}"
         return {
             "status": "crashed",
@@ -1240,16 +1245,6 @@ class _Server:
         self.proc = None
 
 
-def _signal_name(number: int) -> str:
-    try:
-        return signal.Signals(number).name
-    except ValueError:
-        return f"signal {number}"
-
-
-_FRAME = re.compile(r'^\s*File "(?P<file>[^"]+)", line (?P<line>\d+) in (?P<func>\S+)')
-
-
 def _tail(path: Path, offset: int, lines: int) -> list[str]:
     try:
         with path.open("rb") as fh:
@@ -1262,6 +1257,8 @@ def _tail(path: Path, offset: int, lines: int) -> list[str]:
 
 def _stack(path: Path, offset: int, frames: int = 3) -> list[str]:
     """The innermost frames of the last faulthandler dump written to a log after offset."""
+    from .isolate import _FRAME  # a faulthandler frame line
+
     found: list[str] = []
     for line in _tail(path, offset, 400):
         if "most recent call first" in line:

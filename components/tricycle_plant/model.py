@@ -497,26 +497,117 @@ def power_balance(
 
 
 def max_stable_substep(p: PlantParameters, c: DerivedConstants) -> float:
-    """Largest RK4 substep [s] used inside a communication step.
+    """Largest substep [s] of the integrator used inside a communication step.
 
-    Sized from the fastest eigenvalues of the model (electrical poles R/L, the end-stop
-    contact, the regularised friction slopes): h_sub * |lambda_max| <= 0.25, which keeps
-    RK4 (stability limit 2.78) accurate to about 1e-5 relative per substep.
+    The stiffest modes, the electrical poles R/L, are integrated exactly by
+    :func:`etd_rk4_step`, so the substep is sized from the fastest of the remaining
+    eigenvalues (the end-stop contact, the regularised friction slopes, the
+    electro-mechanical coupling): h_sub * |lambda_max| <= 0.25, which keeps RK4 (stability
+    limit 2.78) accurate to about 1e-5 relative per substep.
 
     Args:
         p: the vehicle's :class:`PlantParameters`.
         c: its lumped constants, :func:`derived_constants` of ``p``.
     """
+    j_drive = (c.m_rear + c.m_front) * p.wheel_radius**2 / p.gear_drive**2  # at the shaft
     rates = [
-        p.resistance_drive / p.inductance_drive,
-        p.resistance_steer / p.inductance_steer,
         math.sqrt(p.stop_stiffness / c.steer_inertia),
         p.stop_damping / c.steer_inertia,
         p.coulomb_steer * p.gear_steer**2 / (p.friction_smoothing * c.steer_inertia),
         p.coulomb_drive * p.gear_drive**2 / (p.friction_smoothing * c.m_rear * p.wheel_radius**2),
         p.rolling_resistance * (c.normal_rear + c.normal_front) / (p.rolling_smoothing * c.m_rear),
+        # current <-> speed coupling through kt and ke (treated explicitly)
+        math.sqrt(p.torque_constant_drive**2 / (p.inductance_drive * j_drive)),
+        math.sqrt(
+            p.torque_constant_steer**2 * p.gear_steer**2 / (p.inductance_steer * c.steer_inertia)
+        ),
+        p.viscous_steer * p.gear_steer**2 / c.steer_inertia,
+        p.viscous_drive / j_drive,
     ]
     return 0.25 / max(rates)
+
+
+def _etd_coefficients(rate: float, h: float) -> tuple[float, float, float, float, float, float]:
+    """ETDRK4 weights for y' = -rate y + N over a step h (Cox & Matthews, 2002).
+
+    Returns (e_half, q, e_full, f1, f2, f3). For rate h < 1e-2 the stiffness is irrelevant
+    and the classical RK4 weights are returned (the exponential formulas would lose digits
+    to cancellation there).
+    """
+    z = -rate * h
+    if -z < 1e-2:
+        return 1.0, 0.5 * h, 1.0, h / 6.0, h / 3.0, h / 6.0
+    e_half, e_full = math.exp(0.5 * z), math.exp(z)
+    c = -rate
+    q = (e_half - 1.0) / c
+    scale = 1.0 / (h * h * c**3)
+    f1 = scale * (-4.0 - z + e_full * (4.0 - 3.0 * z + z * z))
+    f2 = scale * 2.0 * (2.0 + z + e_full * (z - 2.0))
+    f3 = scale * (-4.0 - 3.0 * z - z * z + e_full * (4.0 - z))
+    return e_half, q, e_full, f1, f2, f3
+
+
+def etd_rk4_step(
+    state: list[float],
+    u_drive: float,
+    u_steer: float,
+    h: float,
+    p: PlantParameters,
+    c: DerivedConstants,
+    load_force: float = 0.0,
+) -> list[float]:
+    """One exponential-time-differencing RK4 step (ETDRK4) of length h [s], voltages held.
+
+    The armature equations L i' = u - R i - ke omega are split into the stiff linear part
+    -(R/L) i, integrated exactly, and the rest, integrated with the fourth-order ETDRK4
+    scheme of Cox and Matthews (J. Comput. Phys. 176, 2002); on every other state the
+    weights reduce to classical RK4. The scheme is exact for a constant remainder, so the
+    quasi-static current (u - ke omega) / R is right at any substep, and the substep only
+    has to resolve the mechanical modes, not the 1 ms electrical time constant.
+
+    Args:
+        state: the state, 11 values in the order of :data:`STATE_NAMES` (SI units).
+        u_drive: armature voltage of the drive motor [V].
+        u_steer: armature voltage of the steering motor [V].
+        h: the step [s].
+        p: the vehicle's :class:`PlantParameters`.
+        c: its lumped constants, :func:`derived_constants` of ``p``.
+        load_force: resistive force at R [N], held over the step.
+    """
+    rate_d = p.resistance_drive / p.inductance_drive
+    rate_s = p.resistance_steer / p.inductance_steer
+    id_, is_ = II_DRIVE, II_STEER
+    w_d = _etd_coefficients(rate_d, h)
+    w_s = _etd_coefficients(rate_s, h)
+
+    def rest(y: list[float]) -> list[float]:
+        """The derivative without the stiff linear part -(R/L) i."""
+        d = derivatives(y, u_drive, u_steer, p, c, load_force)
+        d[id_] += rate_d * y[id_]
+        d[is_] += rate_s * y[is_]
+        return d
+
+    half = 0.5 * h
+    n1 = rest(state)
+    a = [y + half * k for y, k in zip(state, n1, strict=True)]
+    for i, (e_half, q, *_rest) in ((id_, w_d), (is_, w_s)):
+        a[i] = e_half * state[i] + q * n1[i]
+    n2 = rest(a)
+    b = [y + half * k for y, k in zip(state, n2, strict=True)]
+    for i, (e_half, q, *_rest) in ((id_, w_d), (is_, w_s)):
+        b[i] = e_half * state[i] + q * n2[i]
+    n3 = rest(b)
+    cc = [y + h * k for y, k in zip(state, n3, strict=True)]
+    for i, (e_half, q, *_rest) in ((id_, w_d), (is_, w_s)):
+        cc[i] = e_half * a[i] + q * (2.0 * n3[i] - n1[i])
+    n4 = rest(cc)
+    out = [
+        y + h / 6.0 * (k1 + 2.0 * (k2 + k3) + k4)
+        for y, k1, k2, k3, k4 in zip(state, n1, n2, n3, n4, strict=True)
+    ]
+    for i, (_e_half, _q, e_full, f1, f2, f3) in ((id_, w_d), (is_, w_s)):
+        out[i] = e_full * state[i] + f1 * n1[i] + f2 * (n2[i] + n3[i]) + f3 * n4[i]
+    return out
 
 
 def rk4_step(
@@ -565,8 +656,8 @@ def advance(
 ) -> list[float]:
     """Integrate over one communication step of any length with the voltages held.
 
-    The step is split into ``n = ceil(step / max_substep)`` equal RK4 substeps (an integer
-    count, so the substep grid is exact).
+    The step is split into ``n = ceil(step / max_substep)`` equal substeps of
+    :func:`etd_rk4_step` (an integer count, so the substep grid is exact).
 
     Args:
         state: the state, 11 values in the order of :data:`STATE_NAMES` (SI units).
@@ -585,7 +676,7 @@ def advance(
     n = max(1, math.ceil(step / h_max - 1e-9))
     h = step / n
     for _ in range(n):
-        state = rk4_step(state, u_drive, u_steer, h, p, c, load_force)
+        state = etd_rk4_step(state, u_drive, u_steer, h, p, c, load_force)
     return state
 
 

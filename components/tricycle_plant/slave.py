@@ -51,9 +51,10 @@ _PARAMETER_DOCS: dict[str, tuple[str, str, float | None, float | None]] = {
 
 _DEFAULTS = model.PlantParameters()
 
-# Most RK4 substeps one communication step may take (100 s of simulated time at the default
-# 0.25 ms substep, about 7 s of wall time): a longer step (or a parameter set whose fastest
-# mode needs absurdly small substeps) is refused with an error instead of running for hours.
+# Most integrator substeps one communication step may take (520 s of simulated time at the
+# default 1.3 ms substep, some 10 s of wall time): a longer step (or a parameter set whose
+# fastest mode needs absurdly small substeps) is refused with an error instead of running
+# for hours.
 MAX_SUBSTEPS = 400_000
 
 PORTS: tuple[Port, ...] = (
@@ -142,7 +143,7 @@ class TricyclePlant(ComponentSlave):
         if not substeps <= MAX_SUBSTEPS:
             raise ValueError(
                 f"TricyclePlant: communication step size {step_size!r} s needs "
-                f"{math.ceil(substeps) if math.isfinite(substeps) else substeps:.3g} RK4 "
+                f"{math.ceil(substeps) if math.isfinite(substeps) else substeps:.3g} integrator "
                 f"substeps of {self._h_sub:.3g} s (set by the fastest mode of the "
                 f"parameters), more than the {MAX_SUBSTEPS} allowed; use a smaller step"
             )
