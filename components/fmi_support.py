@@ -114,6 +114,14 @@ class ComponentSlave(Fmi2Slave):
             if port.causality != "output":
                 object.__setattr__(self, port.name, int(port.start) if port.integer else port.start)
             self._register(port)
+        # value reference -> name of every Real variable, and which of them are outputs: the
+        # fast paths of get_real/set_real below (the hot FMI calls) use these
+        self._real_names = {vr: v.name for vr, v in self.vars.items() if isinstance(v, Real)}
+        self._real_outputs = frozenset(
+            vr
+            for vr, v in self.vars.items()
+            if isinstance(v, Real) and v.causality == Fmi2Causality.output
+        )
 
     # -- registration -------------------------------------------------------------------
     def _register(self, port: Port) -> None:
@@ -158,6 +166,35 @@ class ComponentSlave(Fmi2Slave):
                 setter=setter,
             )
         )
+
+    # Fast paths of the two calls a master makes every step (pythonfmu's generic versions
+    # check each variable's type and call a getter/setter closure per value). Anything not a
+    # plain Real goes to the generic version, which raises pythonfmu's usual TypeError.
+    def get_real(self, vrs: list[int]) -> list[float]:
+        names, outputs = self._real_names, self._real_outputs
+        if not vrs:
+            return []
+        try:
+            if all(vr in outputs for vr in vrs):
+                if self._output_cache is None:
+                    self._output(names[vrs[0]])  # computes and caches all outputs
+                cache = self._output_cache
+                return [float(cache[names[vr]]) for vr in vrs]
+            return [
+                float(self._output(names[vr]) if vr in outputs else getattr(self, names[vr]))
+                for vr in vrs
+            ]
+        except KeyError:
+            return super().get_real(vrs)
+
+    def set_real(self, vrs: list[int], values: list[float]) -> None:
+        names, outputs = self._real_names, self._real_outputs
+        if any(vr not in names or vr in outputs for vr in vrs):
+            super().set_real(vrs, values)  # the generic path rejects or routes them
+            return
+        for vr, value in zip(vrs, values, strict=True):
+            object.__setattr__(self, names[vr], value)
+        self._output_cache = None  # outputs may depend directly on these values
 
     def _output(self, name: str) -> float:
         if self._output_cache is None:

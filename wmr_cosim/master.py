@@ -226,6 +226,9 @@ class _InstancePlan:
     params_before_init: list[tuple[Any, Any]] = field(default_factory=list)
     params_in_init: list[tuple[Any, Any]] = field(default_factory=list)
     first_slot: int = 0
+    # the first n_connected_real Real reads feed other instances' inputs; the rest are
+    # only recorded and need reading only at recording steps
+    n_connected_real: int = 0
 
     @property
     def name(self) -> str:
@@ -446,6 +449,11 @@ class _Slave:
         self.out_real_n = n
         self.out_real_vr = (fmi2ValueReference * n)(*(v.valueReference for v in reads["Real"]))
         self.out_real_buf = (fmi2Real * n).from_buffer(state, 8 * slot)
+        k = plan.n_connected_real
+        self.conn_real_n = k
+        self.conn_real_vr = (fmi2ValueReference * k)(
+            *(v.valueReference for v in reads["Real"][:k])
+        )
         slot += n
         self.out_generic = []
         for kind, ctype in (("Integer", fmi2Integer), ("Boolean", fmi2Boolean)):
@@ -498,6 +506,15 @@ class _Slave:
             bool(self.in_generic),
             bool(self.out_generic),
         )
+
+    def connected_reads(self) -> tuple[Any, int]:
+        """The value references and count of the Real outputs that feed other inputs.
+
+        On a macro step without a recorded row, an instance stepping every base step reads
+        only these (they are the prefix of its output buffer); the rest are read when a row
+        is recorded.
+        """
+        return self.conn_real_vr, self.conn_real_n
 
     # -- calls used outside the inner loop --------------------------------------------------
 
@@ -864,6 +881,15 @@ class CoSimulation:
         for _dst_ip, _dst, src, _source in pending_feeds:
             if src is not None:
                 self._add_read(*src)
+        # Connected outputs first (stable order), so that on steps without a recorded row an
+        # instance's read is one shorter fmi2GetReal of that prefix.
+        connected = {
+            (src[0].name, src[1].name) for _d, _v, src, _s in pending_feeds if src is not None
+        }
+        for ip in plans.values():
+            real = ip.reads["Real"]
+            real.sort(key=lambda v, ip=ip: (ip.name, v.name) not in connected)
+            ip.n_connected_real = sum((ip.name, v.name) in connected for v in real)
 
         # State layout: slot 0 is time, then per instance its Real, Integer, Boolean reads.
         slots: dict[tuple[str, str], int] = {}
@@ -1211,6 +1237,13 @@ class CoSimulation:
         """The macro steps (see the module docstring); statuses are checked after each call."""
         by_name = {s.name: s for s in slaves}
         fast = [by_name[name].fast_record() for name in plan.order]
+        # per instance: the connected-outputs read used on steps that record no row; an
+        # instance with a longer period always reads everything (its reads must cover rows
+        # recorded while it is between communication points)
+        partial = [
+            by_name[name].connected_reads() if by_name[name].step_multiple == 1 else None
+            for name in plan.order
+        ]
         state_c = slaves[0].state_c
         rows = recorder.rows
         rec_slots = plan.record_slots
@@ -1273,10 +1306,14 @@ class CoSimulation:
                         status = ds(c, t, hh, fmi2True)
                         if status:
                             slave.check(status, "fmi2DoStep", t)
-                    for (slave, m, c, _sr, _ivr, _nin, _ibuf, _copies, _sources,
-                         _ds, _hh, gr, ovr, nout, obuf, _gin, gout) in fast:  # fmt: skip
+                    recording = n + 1 == next_record
+                    for record_fields, part in zip(fast, partial, strict=True):
+                        (slave, m, c, _sr, _ivr, _nin, _ibuf, _copies, _sources,
+                         _ds, _hh, gr, ovr, nout, obuf, _gin, gout) = record_fields  # fmt: skip
                         if n % m:
                             continue
+                        if part is not None and not recording:
+                            ovr, nout = part
                         if nout:
                             status = gr(c, ovr, nout, obuf)
                             if status:
@@ -1284,10 +1321,14 @@ class CoSimulation:
                         if gout:
                             slave.read_generic_outputs(t)
                 else:
-                    for (slave, m, c, sr, ivr, nin, ibuf, copies, sources,
-                         ds, hh, gr, ovr, nout, obuf, gin, gout) in fast:  # fmt: skip
+                    recording = n + 1 == next_record
+                    for record_fields, part in zip(fast, partial, strict=True):
+                        (slave, m, c, sr, ivr, nin, ibuf, copies, sources,
+                         ds, hh, gr, ovr, nout, obuf, gin, gout) = record_fields  # fmt: skip
                         if n % m:
                             continue
+                        if part is not None and not recording:
+                            ovr, nout = part
                         if nin:
                             bad = 0.0  # v - v is 0.0 for finite v, NaN for NaN and inf
                             for j, k in copies:
