@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import math
 import shutil
+import statistics
 import sys
 import tempfile
 import time
@@ -422,9 +423,11 @@ def conclusions(fig3: dict, claim: dict, eight: dict) -> str:
         "speed), and the drive's deviation from its reference model (8) is "
         f"{_fmt(min(drive), digits=2)} to {_fmt(max(drive), digits=2)} times as large. "
         + (
-            "For the motor loops the paper's claim holds: the loop gain b ka (~280 1/s) "
-            "rejects the load, friction and mass changes about ten times better than a loop "
-            "whose gain is its bandwidth kv = 30 1/s."
+            "The PI's speed recovers from the load only with its integral time 1/a "
+            "(~10 s, the price of the cancellation tuning). For the motor loops the paper's "
+            "claim holds: the loop gain b ka (~280 1/s) rejects the load, friction and mass "
+            f"changes {_fmt(statistics.median(speed + drive), digits=2)} times better (median "
+            "of the ratios) than a loop whose gain is its bandwidth kv = 30 1/s."
             if stiffer
             else "The two are within a factor "
             f"{SAME} of each other here: the runs do not show the claimed advantage."

@@ -196,6 +196,12 @@ def test_bad_sweep_files_are_rejected_naming_file_and_field(tmp_path, body, expe
     assert expected in str(info.value)
 
 
+def test_docs_list_every_metric_column_with_its_unit():
+    text = (ROOT / "docs" / "sweeps.md").read_text()
+    for name, (unit, _) in COLUMNS.items():
+        assert f"| `{name}` | {unit} |" in text, name
+
+
 def test_cli_reports_a_bad_sweep_file_without_traceback(tmp_path):
     path = write(tmp_path / "bad.toml", f'base = "{FIG4}"\n[grid]\n"path.k" = "fast"\n')
     proc = cli("sweep", str(path), "--out", str(tmp_path / "out"))

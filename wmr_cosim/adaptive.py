@@ -482,11 +482,16 @@ class _AdaptiveEngine(CoSimulation):
         settings, grid = self.settings, self.grid
         by_name = {s.name: s for s in slaves}
         ordered = [by_name[name] for name in plan.order]
-        # The master's per-instance tuple, with the period in half-quanta (0: variable step).
+        # The master's per-instance tuple, with the period in half-quanta (0: variable step)
+        # and, for variable-step instances, the read of the connected outputs only (used when
+        # no row is recorded at the end of the step: the error needs only those). An
+        # instance with its own period reads everything, as in the fixed-step master.
         fast = []
         for slave in ordered:
             rec = list(slave.fast_record())
-            rec[1] = 2 * grid.periods.get(slave.name, 0)
+            period = 2 * grid.periods.get(slave.name, 0)
+            rec[1] = period
+            rec.append(None if period else _connected_reads(slave))
             fast.append(tuple(rec))
         state_fns = [
             (
@@ -520,8 +525,11 @@ class _AdaptiveEngine(CoSimulation):
         log_append = self._log.append
         take = np.take
 
-        def advance(j: int, m: int) -> _Slave | None:
-            """One macro step from t0 + j hq over m hq; the instance that discarded, if any."""
+        def advance(j: int, m: int, full: bool) -> _Slave | None:
+            """One macro step from t0 + j hq over m hq; the instance that discarded, if any.
+
+            ``full``: read every output (a row is recorded at the end of the step).
+            """
             t, h = t0 + j * hq, m * hq
             if jacobi:
                 due = [rec for rec in fast if not rec[1] or j % rec[1] == 0]
@@ -534,7 +542,7 @@ class _AdaptiveEngine(CoSimulation):
                             return rec[0]
                         rec[0].check(status, "fmi2DoStep", t)
                 for rec in due:
-                    _get_outputs(rec, t)
+                    _get_outputs(rec, t, full)
                 return None
             for rec in fast:
                 if rec[1] and j % rec[1]:
@@ -546,7 +554,7 @@ class _AdaptiveEngine(CoSimulation):
                     if status == _DISCARD:
                         return rec[0]
                     rec[0].check(status, "fmi2DoStep", t)
-                _get_outputs(rec, t)
+                _get_outputs(rec, t, full)
             return None
 
         held: list[Any] | None = None  # the FMU states saved at the start of this step
@@ -629,16 +637,17 @@ class _AdaptiveEngine(CoSimulation):
                     saved = save(t)
                     snapshot[:] = state
                 j = 2 * k
+                full = k + n_h == next_record  # a row is recorded at the end of this step
                 if doubling:
-                    bad = advance(j, 2 * n_h)
+                    bad = advance(j, 2 * n_h, False)
                     if bad is None:
                         take(state, exch, out=y_big)
                         restore(saved, t)
-                        bad = advance(j, n_h) or advance(j + n_h, n_h)
+                        bad = advance(j, n_h, False) or advance(j + n_h, n_h, full)
                         if bad is None:
                             err, signal = scaled_error(y_big, state[exch], t, h)
                 else:
-                    bad = advance(j, 2 * n_h)
+                    bad = advance(j, 2 * n_h, full)
                     if bad is None:
                         err, signal = scaled_error(snapshot[exch], state[exch], t, h)
 
@@ -740,9 +749,17 @@ def _set_inputs(rec: tuple[Any, ...], t: float, state_c: Any) -> None:
         slave.set_generic_inputs(t)
 
 
-def _get_outputs(rec: tuple[Any, ...], t: float) -> None:
-    if rec[13]:
-        status = rec[11](rec[2], rec[12], rec[13], rec[14])
+def _connected_reads(slave: _Slave) -> tuple[Any, int] | None:
+    """The master's read of the connected outputs only, if this master version has one."""
+    reads = getattr(slave, "connected_reads", None)
+    return reads() if reads is not None else None
+
+
+def _get_outputs(rec: tuple[Any, ...], t: float, full: bool) -> None:
+    """Read one instance's outputs into the value array: all, or the connected ones."""
+    vr, n = (rec[12], rec[13]) if full or rec[17] is None else rec[17]
+    if n:
+        status = rec[11](rec[2], vr, n, rec[14])
         if status:
             rec[0].check(status, "fmi2GetReal", t)
     if rec[16]:
