@@ -310,6 +310,7 @@ class AdaptiveCoSimulation(CoSimulation):
         self.steps_csv = None if steps_csv is None else Path(steps_csv)
         self.steps: Result | None = None
         self.exchanged_signals: list[str] = []
+        self.steps_unmeasured: dict[str, str] = {}
 
     @property
     def base_algorithm(self) -> str:
@@ -353,6 +354,7 @@ class AdaptiveCoSimulation(CoSimulation):
         engine = self._engine()
         plan = engine._plan()
         engine.check_capabilities(plan)
+        engine.measured_signals(plan)  # checks the nominal table
         return plan
 
     def run(self) -> Result:
@@ -363,13 +365,16 @@ class AdaptiveCoSimulation(CoSimulation):
         ``steps.csv`` is written next to it.
         """
         engine = self._engine()
-        engine.check_capabilities(engine._plan())
+        plan = engine._plan()
+        engine.check_capabilities(plan)
+        engine.measured_signals(plan)
         try:
             with engine:
                 return engine.run()
         finally:
             self.steps = engine.step_log()
             self.exchanged_signals = list(engine.signal_names)
+            self.steps_unmeasured = dict(engine.unmeasured)
             target = self.steps_csv
             if target is None and self.output_csv is not None:
                 target = self.output_csv.with_name("steps.csv")
@@ -390,6 +395,7 @@ class _AdaptiveEngine(CoSimulation):
     def __init__(self, *args: Any, **kwargs: Any):
         super().__init__(*args, **kwargs)
         self.signal_names: list[str] = []
+        self.unmeasured: dict[str, str] = {}
         self._log: list[tuple[float, float, float, int, int, int]] = []
 
     def step_log(self) -> Result:
@@ -419,55 +425,92 @@ class _AdaptiveEngine(CoSimulation):
 
     # -- the signals the error is measured on ------------------------------------------------
 
-    def _signals(
-        self, plan: _Plan, with_sources: bool
-    ) -> tuple[np.ndarray, np.ndarray, list[tuple[int, Any]]]:
-        """Exchanged slots, their nominal scales, and (signal index, source) pairs.
+    def measured_signals(self, plan: _Plan) -> None:
+        """Choose the signals the error is measured on, with their nominal scales.
 
-        The sources count only for the "difference" estimator; with step doubling they act
-        through the outputs of the instances they feed.
+        Sets ``signal_names``, ``unmeasured`` (name -> why not), ``reevaluate`` (instances
+        whose outputs are evaluated again before measuring) and the arrays the loop uses.
+
+        Step doubling compares the connected outputs *consistent* at the end of the macro
+        step, i.e. computed from the end-of-step values of everything they depend on
+        directly. An output without direct feedthrough is; under Gauss-Seidel, so is one whose
+        feedthrough inputs all come from instances stepped before its own. Any other output
+        was computed from inputs of the start of the step (Jacobi, a source sampled at t_n, an
+        instance later in the order): one step and two half steps then give values that
+        differ by O(H) whatever the coupling error, which would drive the step to min_step.
+        Such an instance is *re-evaluated* before measuring: its inputs are set from the
+        end-of-step values (sources at the end time) and its connected outputs read again;
+        then the master's value array is put back, so the values passed on, recorded and
+        rolled back are those of the base algorithm. (The next macro step sets those inputs
+        again anyway.) Outputs of an instance that keeps its own period (multirate "keep")
+        are held between its points by design and are not measured.
+
+        The "difference" estimator measures the change over the step of every connected
+        output and of every source-fed input, as passed on (what the zero-order hold misses).
         """
-        names: dict[int, str] = {}
-        variables: dict[int, Any] = {}
+        owner: dict[int, tuple[Any, Any]] = {}  # slot -> (instance plan, variable)
         for ip in plan.instances:
             slot = ip.first_slot
             for kind in ("Real", "Integer", "Boolean"):
                 for v in ip.reads[kind]:
-                    names[slot] = f"{ip.name}.{v.name}"
-                    variables[slot] = v
+                    owner[slot] = (ip, v)
                     slot += 1
+        position = {name: i for i, name in enumerate(plan.order)}
+        doubling = self.settings.estimator == "doubling"
+        jacobi = self.settings.base_algorithm == "jacobi"
+        feeds_of = {
+            ip.name: {f.var.name: f for feeds in ip.inputs.values() for f in feeds}
+            for ip in plan.instances
+        }
+
+        def consistent(ip: Any, v: Any) -> bool:
+            for name in ip.feedthrough.get(v.name, ()):
+                feed = feeds_of[ip.name].get(name)
+                if feed is None:  # an unconnected input keeps its start value
+                    continue
+                if jacobi or feed.source is not None:
+                    return False
+                if position[owner[feed.slot][0].name] >= position[ip.name]:
+                    return False
+            return True
+
         slots: list[int] = []
-        sources: list[tuple[str, Any, Any]] = []
+        names: list[str] = []
+        nominal: list[float] = []
+        sources: list[tuple[str, Any]] = []  # (name, source)
+        given = dict(self.settings.nominal)
+        self.unmeasured: dict[str, str] = {}
+        reevaluate: set[str] = set()
         for ip in plan.instances:
             for feeds in ip.inputs.values():
                 for feed in feeds:
                     if feed.slot is not None and feed.slot not in slots:
+                        src_ip, v = owner[feed.slot]
+                        name = f"{src_ip.name}.{v.name}"
+                        if doubling and src_ip.name in self.grid.periods:
+                            self.unmeasured[name] = "its instance keeps its own period"
+                            continue
+                        if doubling and not consistent(src_ip, v):
+                            reevaluate.add(src_ip.name)
                         slots.append(feed.slot)
-                    elif feed.source is not None and with_sources:
-                        sources.append((f"{ip.name}.{feed.var.name}", feed.var, feed.source))
-        self.signal_names = [names[s] for s in slots] + [n for n, _v, _s in sources]
-        given = dict(self.settings.nominal)
-        unknown = sorted(set(given) - set(self.signal_names))
+                        names.append(name)
+                        nominal.append(given.get(name, _nominal(v)))
+                    elif feed.source is not None and not doubling:
+                        name = f"{ip.name}.{feed.var.name}"
+                        sources.append((name, feed.source))
+                        nominal.append(given.get(name, _nominal(feed.var)))
+        self.signal_names = names + [name for name, _src in sources]
+        unknown = sorted(set(given) - set(self.signal_names) - set(self.unmeasured))
         if unknown:
             raise ScenarioError(
-                f"{', '.join(unknown)}: not an exchanged signal (a connected output or an input "
-                f"fed by a source); they are {', '.join(self.signal_names)}",
+                f"{', '.join(unknown)}: not a signal the error is measured on; they are "
+                f"{', '.join(self.signal_names)}",
                 field="adaptive.nominal",
             )
-        nominal = [
-            given.get(name, _nominal(var))
-            for name, var in zip(
-                self.signal_names,
-                [variables[s] for s in slots] + [v for _n, v, _s in sources],
-                strict=True,
-            )
-        ]
-        first = len(slots)
-        return (
-            np.array(slots, dtype=np.intp),
-            np.array(nominal, dtype=float),
-            [(first + i, src) for i, (_n, _v, src) in enumerate(sources)],
-        )
+        self.reevaluate = [name for name in plan.order if name in reevaluate]
+        self._exch = np.array(slots, dtype=np.intp)
+        self._nominal = np.array(nominal, dtype=float)
+        self._source_signals = [(len(slots) + i, src) for i, (_n, src) in enumerate(sources)]
 
     # -- the loop ----------------------------------------------------------------------------
 
@@ -505,7 +548,8 @@ class _AdaptiveEngine(CoSimulation):
         ]
         state_c = slaves[0].state_c
         doubling = settings.estimator == "doubling"
-        exch, nominal, source_signals = self._signals(plan, with_sources=not doubling)
+        self.measured_signals(plan)
+        exch, nominal, source_signals = self._exch, self._nominal, self._source_signals
         tol = settings.tolerance
         rtol = settings.rtol if settings.rtol is not None else tol
         atol = tol * nominal
@@ -521,7 +565,18 @@ class _AdaptiveEngine(CoSimulation):
         periods = sorted(set(grid.periods.values()))
         rows, rec_slots = recorder.rows, plan.record_slots
         snapshot = state.copy()
-        y_big = np.empty(len(exch))
+        y_big, y_half = np.empty(len(exch)), np.empty(len(exch))
+        # instances whose feedthrough outputs are evaluated again before measuring
+        again = [rec for rec in fast if rec[0].name in set(self.reevaluate)]
+        again_slots = np.array(
+            sorted(
+                s
+                for rec in again
+                for s in range(rec[0].plan.first_slot, rec[0].plan.first_slot + rec[13])
+            ),
+            dtype=np.intp,
+        )
+        kept = np.empty(len(again_slots))
         log_append = self._log.append
         take = np.take
 
@@ -556,6 +611,18 @@ class _AdaptiveEngine(CoSimulation):
                     rec[0].check(status, "fmi2DoStep", t)
                 _get_outputs(rec, t, full)
             return None
+
+        def measure(t_end: float, out: np.ndarray) -> None:
+            """The measured signals at the end of a trial into ``out`` (measured_signals)."""
+            if again:
+                take(state, again_slots, out=kept)
+                for rec in again:  # in execution order, so feedthrough chains settle
+                    _set_inputs(rec, t_end, state_c)
+                    _get_outputs(rec, t_end, False)
+                take(state, exch, out=out)
+                state[again_slots] = kept  # pass on what the base algorithm computed
+            else:
+                take(state, exch, out=out)
 
         held: list[Any] | None = None  # the FMU states saved at the start of this step
 
@@ -595,7 +662,8 @@ class _AdaptiveEngine(CoSimulation):
             if source_signals:
                 extra = []
                 for index, src in source_signals:
-                    a, b = src(t), src(t + h)
+                    # the change over [t, t+h): a step exactly at t+h belongs to the next step
+                    a, b = src(t), src(math.nextafter(t + h, -math.inf))
                     extra.append(abs(b - a) / (atol[index] + rtol * max(abs(a), abs(b))))
                 ratios = np.concatenate([ratios, extra])
             if not len(ratios):
@@ -641,11 +709,12 @@ class _AdaptiveEngine(CoSimulation):
                 if doubling:
                     bad = advance(j, 2 * n_h, False)
                     if bad is None:
-                        take(state, exch, out=y_big)
+                        measure(t + h, y_big)
                         restore(saved, t)
                         bad = advance(j, n_h, False) or advance(j + n_h, n_h, full)
                         if bad is None:
-                            err, signal = scaled_error(y_big, state[exch], t, h)
+                            measure(t + h, y_half)
+                            err, signal = scaled_error(y_big, y_half, t, h)
                 else:
                     bad = advance(j, 2 * n_h, full)
                     if bad is None:

@@ -53,6 +53,7 @@ from wmr_components.tricycle_plant.slave import PORTS as PLANT_PORTS
 
 from . import graph
 from .errors import ScenarioError, WmrCosimError
+from .roles import paper_roles, port_defaults
 from .scenario import Scenario, load_scenario
 
 __all__ = [
@@ -318,10 +319,6 @@ def closed_loop_targets(gains: Gains, motors: Sequence[MotorModel]) -> list[Pole
 # The scenario's loop, resolved
 
 
-def _defaults(ports) -> dict[str, Any]:
-    return {p.name: p.start for p in ports if p.causality in ("parameter", "input")}
-
-
 @dataclass(frozen=True)
 class LoopSetup:
     """The standard plant-motor-path loop of a scenario with every parameter resolved."""
@@ -379,7 +376,6 @@ class LoopSetup:
         return {self.names["motor"]: motor, self.names["path"]: path}
 
 
-_COMPONENT_ROLES = {"TricyclePlant": "plant", "MotorControl": "motor", "PathController": "path"}
 # the path controller's parameters the straight-line analysis reads
 _PATH_NUMBERS = (
     "k",
@@ -393,35 +389,8 @@ _PATH_NUMBERS = (
     "alpha_max",
     "approach_angle",
 )
-_STANDARD_WIRING = {
-    ("plant", "x", "path", "x"),
-    ("plant", "y", "path", "y"),
-    ("plant", "theta", "path", "theta"),
-    ("plant", "v", "path", "v"),
-    ("path", "alpha_ref", "motor", "alpha_ref"),
-    ("path", "v_ref", "motor", "v_ref"),
-    ("plant", "alpha", "motor", "alpha"),
-    ("plant", "omega_steer", "motor", "omega_steer"),
-    ("plant", "omega_drive", "motor", "omega_drive"),
-    ("motor", "u_drive", "plant", "u_drive"),
-    ("motor", "u_steer", "plant", "u_steer"),
-}
-
-
 def _roles(scenario: Scenario) -> dict[str, str]:
-    roles: dict[str, str] = {}
-    for inst in scenario.instances.values():
-        role = _COMPONENT_ROLES.get(inst.kind or "")
-        if role is None:
-            raise DesignError(
-                f"scenario {scenario.name}: instance {inst.name!r} ({inst.fmu}) is not a "
-                "TricyclePlant, MotorControl or PathController; the design tool knows only "
-                "the paper's loop of those three"
-            )
-        if role in roles:
-            raise DesignError(f"scenario {scenario.name}: two {inst.kind} instances")
-        roles[role] = inst.name
-    return roles
+    return paper_roles(scenario, who=f"scenario {scenario.name}", error=DesignError)
 
 
 def plant_parameters(scenario: Scenario) -> plant_model.PlantParameters:
@@ -435,7 +404,7 @@ def plant_parameters(scenario: Scenario) -> plant_model.PlantParameters:
         raise DesignError(f"scenario {scenario.name}: no TricyclePlant instance")
     names = [f.name for f in fields(plant_model.PlantParameters)]
     pp = _numbers(
-        {**_defaults(PLANT_PORTS), **scenario.instances[roles["plant"]].parameters},
+        {**port_defaults(PLANT_PORTS), **scenario.instances[roles["plant"]].parameters},
         roles["plant"],
         names,
     )
@@ -504,19 +473,8 @@ def loop_setup(scenario: Scenario) -> LoopSetup:
             f"scenario {scenario.name}: the closed-loop check needs a TricyclePlant, a "
             f"MotorControl and a PathController; missing {', '.join(sorted(missing))}"
         )
-    role_of = {name: role for role, name in roles.items()}
-    wiring = set()
-    for src, dst in scenario.connections:
-        si, _, sv = src.partition(".")
-        di, _, dv = dst.partition(".")
-        wiring.add((role_of[si], sv, role_of[di], dv))
-    if wiring != _STANDARD_WIRING:
-        raise DesignError(
-            f"scenario {scenario.name}: only the standard wiring is supported; it differs in "
-            f"{sorted(wiring ^ _STANDARD_WIRING)}"
-        )
-    motor = {**_defaults(MOTOR_PORTS), **scenario.instances[roles["motor"]].parameters}
-    path = {**_defaults(PATH_PORTS), **scenario.instances[roles["path"]].parameters}
+    motor = {**port_defaults(MOTOR_PORTS), **scenario.instances[roles["motor"]].parameters}
+    path = {**port_defaults(PATH_PORTS), **scenario.instances[roles["path"]].parameters}
     if int(motor["steer_mode"]) != 0:
         raise DesignError(
             f"scenario {scenario.name}: motor steer_mode = {motor['steer_mode']!r}; the "
@@ -534,7 +492,7 @@ def loop_setup(scenario: Scenario) -> LoopSetup:
         )
     return LoopSetup(
         plant=plant_parameters(scenario),
-        motor=_numbers(motor, roles["motor"], list(_defaults(MOTOR_PORTS))),
+        motor=_numbers(motor, roles["motor"], list(port_defaults(MOTOR_PORTS))),
         path=_numbers(path, roles["path"], _PATH_NUMBERS),
         names=roles,
         multiples={role: scenario.instances[name].step_multiple for role, name in roles.items()},
@@ -1534,7 +1492,7 @@ def run_design(
     if k is None:
         k = 1.0
         if "path" in roles:
-            cp = {**_defaults(PATH_PORTS), **scenario.instances[roles["path"]].parameters}
+            cp = {**port_defaults(PATH_PORTS), **scenario.instances[roles["path"]].parameters}
             if int(cp["gain_mode"]) == 0:
                 k = float(cp["k"])
     motors = motor_models(p)

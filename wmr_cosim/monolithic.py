@@ -30,55 +30,15 @@ from wmr_components.tricycle_plant.slave import PORTS as PLANT_PORTS
 
 from .errors import ScenarioError
 from .results import Result
+from .roles import paper_roles, port_defaults
 from .scenario import Scenario
-
-_STANDARD = {
-    ("plant", "x", "path", "x"),
-    ("plant", "y", "path", "y"),
-    ("plant", "theta", "path", "theta"),
-    ("plant", "v", "path", "v"),
-    ("path", "alpha_ref", "motor", "alpha_ref"),
-    ("path", "v_ref", "motor", "v_ref"),
-    ("plant", "alpha", "motor", "alpha"),
-    ("plant", "omega_steer", "motor", "omega_steer"),
-    ("plant", "omega_drive", "motor", "omega_drive"),
-    ("motor", "u_drive", "plant", "u_drive"),
-    ("motor", "u_steer", "plant", "u_steer"),
-}
-
-
-def _defaults(ports) -> dict[str, float]:
-    return {p.name: p.start for p in ports if p.causality in ("parameter", "input")}
 
 
 def _roles(scenario: Scenario) -> dict[str, str]:
     """Role ("plant", "motor", "path") -> instance name, checking the wiring."""
-    by_component = {"TricyclePlant": "plant", "MotorControl": "motor", "PathController": "path"}
-    roles: dict[str, str] = {}
-    for inst in scenario.instances.values():
-        role = by_component.get(inst.kind or "")
-        if role is None:
-            raise ScenarioError(
-                f"monolithic reference: instance {inst.name!r} ({inst.fmu}) is not one of the "
-                "project's components"
-            )
-        if role in roles:
-            raise ScenarioError(f"monolithic reference: two {inst.kind} instances")
-        roles[role] = inst.name
+    roles = paper_roles(scenario, who="monolithic reference")
     if "plant" not in roles or "motor" not in roles:
         raise ScenarioError("monolithic reference: needs a TricyclePlant and a MotorControl")
-    name_to_role = {v: k for k, v in roles.items()}
-    wiring = set()
-    for src, dst in scenario.connections:
-        si, _, sv = src.partition(".")
-        di, _, dv = dst.partition(".")
-        wiring.add((name_to_role[si], sv, name_to_role[di], dv))
-    expected = {w for w in _STANDARD if w[0] in roles and w[2] in roles}
-    if wiring != expected:
-        raise ScenarioError(
-            "monolithic reference supports only the standard wiring; differs in "
-            f"{sorted(wiring ^ expected)}"
-        )
     return roles
 
 
@@ -88,16 +48,16 @@ def run_monolithic(scenario: Scenario, rtol: float = 1e-10, atol: float = 1e-12)
     inst = {role: scenario.instances[name] for role, name in roles.items()}
     for role, ports in (("plant", PLANT_PORTS), ("motor", MOTOR_PORTS), ("path", PATH_PORTS)):
         if role in inst:
-            unknown = sorted(set(inst[role].parameters) - set(_defaults(ports)))
+            unknown = sorted(set(inst[role].parameters) - set(port_defaults(ports)))
             if unknown:
                 raise ScenarioError(
                     f"monolithic reference: instance {roles[role]!r} has no variable "
                     f"{', '.join(unknown)}"
                 )
-    pp = {**_defaults(PLANT_PORTS), **inst["plant"].parameters}
-    mp = {**_defaults(MOTOR_PORTS), **inst["motor"].parameters}
+    pp = {**port_defaults(PLANT_PORTS), **inst["plant"].parameters}
+    mp = {**port_defaults(MOTOR_PORTS), **inst["motor"].parameters}
     has_path = "path" in roles
-    cp = {**_defaults(PATH_PORTS), **(inst["path"].parameters if has_path else {})}
+    cp = {**port_defaults(PATH_PORTS), **(inst["path"].parameters if has_path else {})}
     if int(cp.get("path_type", 0)) != 0:
         raise ScenarioError(
             "monolithic reference: only the straight line (path_type 0) is supported"
