@@ -569,11 +569,14 @@ class _AdaptiveEngine(CoSimulation):
         # instances whose feedthrough outputs are evaluated again before measuring
         again = [rec for rec in fast if rec[0].name in set(self.reevaluate)]
         again_slots = np.array(
-            sorted(
-                s
+            [
+                slot
                 for rec in again
-                for s in range(rec[0].plan.first_slot, rec[0].plan.first_slot + rec[13])
-            ),
+                for slot in range(
+                    rec[0].plan.first_slot,
+                    rec[0].plan.first_slot + sum(map(len, rec[0].plan.reads.values())),
+                )
+            ],
             dtype=np.intp,
         )
         kept = np.empty(len(again_slots))

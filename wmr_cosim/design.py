@@ -389,6 +389,8 @@ _PATH_NUMBERS = (
     "alpha_max",
     "approach_angle",
 )
+
+
 def _roles(scenario: Scenario) -> dict[str, str]:
     return paper_roles(scenario, who=f"scenario {scenario.name}", error=DesignError)
 

@@ -21,9 +21,10 @@ Execution order (Gauss-Seidel)
     impose nothing, so such instances run first. Among instances free to go, one whose other
     sources (connections without feedthrough) have all stepped goes first, so that data flows
     forward where nothing forbids it (a controller that integrates its reference still sees
-    the new reference); ties go to the instance listed first. If these constraints form a cycle of instances without a variable-level
-    loop (possible when one instance has feedthrough on some ports only), the cycle is broken at
-    the instance listed first and a warning says which constraint was dropped.
+    the new reference); ties go to the instance listed first. If these constraints form a
+    cycle of instances without a variable-level loop (possible when one instance has
+    feedthrough on some ports only), the cycle is broken at the instance listed first and a
+    warning says which constraint was dropped.
 """
 
 from __future__ import annotations

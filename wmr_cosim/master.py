@@ -451,9 +451,7 @@ class _Slave:
         self.out_real_buf = (fmi2Real * n).from_buffer(state, 8 * slot)
         k = plan.n_connected_real
         self.conn_real_n = k
-        self.conn_real_vr = (fmi2ValueReference * k)(
-            *(v.valueReference for v in reads["Real"][:k])
-        )
+        self.conn_real_vr = (fmi2ValueReference * k)(*(v.valueReference for v in reads["Real"][:k]))
         slot += n
         self.out_generic = []
         for kind, ctype in (("Integer", fmi2Integer), ("Boolean", fmi2Boolean)):

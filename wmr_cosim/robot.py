@@ -21,7 +21,6 @@ from wmr_components.tricycle_plant.slave import PORTS as PLANT_PORTS
 from .results import Result
 from .scenario import Scenario
 
-
 # instance names the paper's scenarios use; a swapped-in FMU with the same ports keeps them
 _CONVENTIONAL = {"TricyclePlant": "plant", "MotorControl": "motor", "PathController": "path"}
 
