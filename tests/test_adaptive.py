@@ -7,8 +7,10 @@ same absolute-plus-relative scale the step control applies to each exchanged sig
 error-per-step control the global error scales like sqrt(tol), so this holds for the
 tolerances used here (1e-3); docs/performance.md has the measured ratios down to 1e-5.
 
-min_step stays at 50 us here, so that the half steps of step doubling (25 us) stay clear of
-the smallest steps the plant's integrator handles (see the report in docs/performance.md).
+min_step stays at 50 us here (40 us in the Fig. 3 test), so that the half steps of step
+doubling stay well above 10 us: below that the plant's ETDRK4 substep takes its
+small-step branch (components/tricycle_plant/model.py, ``_etd_coefficients``), which drops
+the armature's -R/L i term, and the loop goes unstable (seen at a fixed 5 us step).
 """
 
 from __future__ import annotations
@@ -63,26 +65,20 @@ def scaled_deviation(result: Result, reference: Result) -> dict[str, float]:
 
 
 @pytest.mark.parametrize(
-    ("name", "stop_time", "base_algorithm", "max_step"),
+    ("name", "stop_time", "base_algorithm"),
     [
-        ("paper_fig4", 6.0, "gauss-seidel", 1e-2),
-        # Under Jacobi only the plant's outputs are measured (the others have direct
-        # feedthrough, evaluated with the inputs of the step's start); that estimate lets
-        # the step grow past Jacobi's stability limit of 2.84 ms (docs/design.md), so
-        # max_step stays below it (docs/performance.md).
-        ("paper_fig4", 6.0, "jacobi", 2.5e-3),
-        ("large_offset", 8.0, "gauss-seidel", 1e-2),
+        ("paper_fig4", 6.0, "gauss-seidel"),
+        ("paper_fig4", 6.0, "jacobi"),
+        ("large_offset", 8.0, "gauss-seidel"),
     ],
 )
 def test_adaptive_run_stays_within_its_tolerance_of_the_monolithic_reference(
-    built_fmus, name, stop_time, base_algorithm, max_step
+    built_fmus, name, stop_time, base_algorithm
 ):
     tol = 1e-3
     scenario = dataclasses.replace(load_scenario(SCENARIOS / f"{name}.toml"), stop_time=stop_time)
     reference = run_monolithic(scenario)
-    sim = adaptive(
-        scenario, tolerance=tol, base_algorithm=base_algorithm, max_step=max_step
-    ).cosimulation()
+    sim = adaptive(scenario, tolerance=tol, base_algorithm=base_algorithm).cosimulation()
     assert isinstance(sim, AdaptiveCoSimulation)
     result = sim.run()
 
@@ -92,11 +88,12 @@ def test_adaptive_run_stays_within_its_tolerance_of_the_monolithic_reference(
     deviation = scaled_deviation(result, reference)
     assert max(deviation.values()) <= tol, deviation
     stats = step_statistics(sim.steps)
-    assert stats["mean_step"] > 2e-3  # far fewer steps than the scenario's fixed 1 ms
-    if base_algorithm == "jacobi":
-        assert "motor.u_steer" in sim.steps_unmeasured
-    else:  # it adapted: small steps in the start transient, large ones later
-        assert stats["min_step"] < 1e-3 < stats["max_step"]
+    # it adapted: small steps in the start transient, large ones later, fewer steps in all
+    # than the scenario's fixed 1 ms
+    assert stats["min_step"] < 1e-3 < stats["max_step"]
+    assert stats["mean_step"] > 1e-3
+    # under Jacobi the feedthrough outputs are evaluated again before they are compared
+    assert sim.reevaluated == ([] if base_algorithm == "gauss-seidel" else ["path", "motor"])
 
 
 def test_rollback_restores_everything(built_fmus):
@@ -127,7 +124,7 @@ def test_step_shrinks_at_a_step_of_the_input_and_grows_back(built_fmus, estimato
     sim = adaptive(
         scenario,
         tolerance=tol,
-        min_step=2e-5,
+        min_step=4e-5,
         step_quantum=1e-5,
         max_step=1e-3,
         estimator=estimator,

@@ -14,7 +14,10 @@ macro step itself:
      steps of H/2; the error is the largest difference between the two results over the
      *exchanged signals* (the outputs that feed connections). The local coupling error of a
      zero-order hold is O(H^2), so the step controller's exponent is 1/2. The two half steps
-     are the solution kept.
+     are the solution kept (values are exchanged every H/2). An output with direct
+     feedthrough that the base algorithm computed from start-of-step inputs (every one under
+     Jacobi) is compared after an extra get-after-set with the end-of-step inputs, without
+     changing what is passed on (``_AdaptiveEngine.measured_signals`` says why).
    * ``estimator = "difference"``: one step of H; the error is the largest change of an
      exchanged signal (or a source feeding an input) over the step, i.e. how far the held
      input was from the value at the end of the step. It is O(H), exponent 1. Cheaper (one
@@ -107,7 +110,7 @@ ESTIMATORS = ("doubling", "difference")
 MULTIRATE = ("synchronous", "keep")
 STEP_COLUMNS = ("time", "step", "error", "accepted", "discard", "signal")
 
-_OK, _WARNING, _DISCARD = 0, 1, 2
+_DISCARD = 2  # fmi2Discard
 _FAC_MIN, _FAC_MAX = 0.2, 2.0  # bounds of the step change per step (the brief's controller)
 _FLUSH_PERIOD = 1.0  # s of wall time between CSV flushes, as the fixed-step master
 _PROGRESS_PERIOD = 0.1
@@ -123,9 +126,10 @@ class AdaptiveSettings:
     quantum.
 
     Attributes:
-        tolerance: the error tolerance (absolute, per nominal value; also the default
-            ``rtol``).
-        rtol: relative tolerance (None: ``tolerance``).
+        tolerance: the local error allowed per macro step: each signal's difference is
+            divided by ``tolerance * nominal + rtol * |value|``, and the largest quotient must
+            be <= 1.
+        rtol: relative part of that scale (None: ``tolerance``; 0: absolute only).
         min_step: smallest step [s]; a step there is accepted whatever its error.
         max_step: largest step [s].
         initial_step: first step tried [s].
@@ -173,7 +177,7 @@ def parse_adaptive(table: Any, where: str = "scenario.adaptive") -> AdaptiveSett
         if key not in known:
             raise ScenarioError(f"{where}: unknown field {key!r}; expected one of {sorted(known)}")
         if key in _NUMBER_FIELDS or key == "safety":
-            values[key] = _positive(value, f"{where}.{key}")
+            values[key] = _positive(value, f"{where}.{key}", zero_ok=key == "rtol")
         elif key in _CHOICES:
             if value not in _CHOICES[key]:
                 raise ScenarioError(
@@ -197,15 +201,16 @@ def parse_adaptive(table: Any, where: str = "scenario.adaptive") -> AdaptiveSett
     return settings
 
 
-def _positive(value: Any, where: str) -> float:
+def _positive(value: Any, where: str, zero_ok: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ScenarioError(f"{where}: expected a number, got {value!r}")
     try:
         value = float(value)
     except OverflowError:
         raise ScenarioError(f"{where}: expected a finite number, got a huge integer") from None
-    if not (math.isfinite(value) and value > 0.0):
-        raise ScenarioError(f"{where}: expected a finite number > 0, got {value!r}")
+    if not (math.isfinite(value) and (value > 0.0 or zero_ok and value == 0.0)):
+        bound = ">= 0" if zero_ok else "> 0"
+        raise ScenarioError(f"{where}: expected a finite number {bound}, got {value!r}")
     return value
 
 
@@ -277,8 +282,12 @@ class AdaptiveCoSimulation(CoSimulation):
     ``algorithm`` is the base algorithm of each macro step (``settings.base_algorithm``
     wins if ``adaptive`` is given) and ``base_step`` the step the defaults of
     :class:`AdaptiveSettings` derive from. After :meth:`run` (also after a failed one),
-    ``steps`` holds every step tried and ``exchanged_signals`` the signal names its
-    ``signal`` column indexes.
+    ``steps`` holds every step tried, ``exchanged_signals`` the names of the signals the
+    error is measured on (what its ``signal`` column indexes), ``unmeasured_signals`` the
+    connected outputs left out (name -> why) and ``reevaluated`` the instances whose
+    feedthrough outputs are evaluated again before they are compared. (With
+    :func:`~wmr_cosim.isolate.run_isolated` the run happens in a child process: read
+    ``steps.csv`` instead.)
 
     Args:
         instances: the FMU instances (as for ``CoSimulation``).
@@ -310,7 +319,8 @@ class AdaptiveCoSimulation(CoSimulation):
         self.steps_csv = None if steps_csv is None else Path(steps_csv)
         self.steps: Result | None = None
         self.exchanged_signals: list[str] = []
-        self.steps_unmeasured: dict[str, str] = {}
+        self.unmeasured_signals: dict[str, str] = {}
+        self.reevaluated: list[str] = []
 
     @property
     def base_algorithm(self) -> str:
@@ -364,6 +374,7 @@ class AdaptiveCoSimulation(CoSimulation):
         ``self.steps`` gets the step log (also after a failure) and, with ``output_csv``,
         ``steps.csv`` is written next to it.
         """
+        self.steps = None
         engine = self._engine()
         plan = engine._plan()
         engine.check_capabilities(plan)
@@ -374,7 +385,8 @@ class AdaptiveCoSimulation(CoSimulation):
         finally:
             self.steps = engine.step_log()
             self.exchanged_signals = list(engine.signal_names)
-            self.steps_unmeasured = dict(engine.unmeasured)
+            self.unmeasured_signals = dict(engine.unmeasured)
+            self.reevaluated = list(engine.reevaluate)
             target = self.steps_csv
             if target is None and self.output_csv is not None:
                 target = self.output_csv.with_name("steps.csv")
@@ -396,6 +408,7 @@ class _AdaptiveEngine(CoSimulation):
         super().__init__(*args, **kwargs)
         self.signal_names: list[str] = []
         self.unmeasured: dict[str, str] = {}
+        self.reevaluate: list[str] = []
         self._log: list[tuple[float, float, float, int, int, int]] = []
 
     def step_log(self) -> Result:
@@ -681,10 +694,16 @@ class _AdaptiveEngine(CoSimulation):
         if self.progress:
             from tqdm import tqdm
 
-            bar = tqdm(total=n_stop, unit="quantum", desc="co-simulation (adaptive)", leave=True)
+            # in simulated seconds: the steps vary, so a step count says nothing
+            bar = tqdm(
+                total=round(n_stop * q, 12),
+                unit="s",
+                desc="co-simulation (adaptive)",
+                leave=True,
+                bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} s simulated [{elapsed}<{remaining}]",
+            )
         monotonic = _time.monotonic
         next_flush = next_progress = monotonic()
-        shown = 0
 
         k = 0  # the time is t0 + k q
         count = recorder.count
@@ -703,7 +722,7 @@ class _AdaptiveEngine(CoSimulation):
                 pieces = -(-remaining // n_prop)
                 n_h = -(-remaining // pieces)
                 clipped = n_h < n_prop
-                t, h = t0 + k * q, n_h * q
+                t, h, t_end = t0 + k * q, n_h * q, t0 + (k + n_h) * q
                 if saved is None:
                     saved = save(t)
                     snapshot[:] = state
@@ -712,11 +731,11 @@ class _AdaptiveEngine(CoSimulation):
                 if doubling:
                     bad = advance(j, 2 * n_h, False)
                     if bad is None:
-                        measure(t + h, y_big)
+                        measure(t_end, y_big)
                         restore(saved, t)
                         bad = advance(j, n_h, False) or advance(j + n_h, n_h, full)
                         if bad is None:
-                            measure(t + h, y_half)
+                            measure(t_end, y_half)
                             err, signal = scaled_error(y_big, y_half, t, h)
                 else:
                     bad = advance(j, 2 * n_h, full)
@@ -766,8 +785,7 @@ class _AdaptiveEngine(CoSimulation):
                         if now >= next_progress:
                             next_progress = now + _PROGRESS_PERIOD
                             if bar is not None:
-                                bar.update(k - shown)
-                                shown = k
+                                bar.update(round(k * q, 12) - bar.n)
                             if writer is not None and now >= next_flush:
                                 next_flush = now + _FLUSH_PERIOD
                                 writer.write(rows[writer.rows_written : count])
@@ -775,8 +793,9 @@ class _AdaptiveEngine(CoSimulation):
                 else:
                     log_append((t, h, err, 0, 0, signal))
                     restore(saved, t)
-                    factor = max(_FAC_MIN, safety * err**-exponent) if math.isfinite(err) else 0.0
-                    factor = factor or _FAC_MIN
+                    factor = _FAC_MIN  # also for an error that is not finite
+                    if math.isfinite(err):
+                        factor = max(_FAC_MIN, safety * err**-exponent)
                     n_prop = max(n_min, min(n_h - 1, int(n_h * factor + 0.5)))
                     after_reject = True
         finally:
@@ -786,7 +805,7 @@ class _AdaptiveEngine(CoSimulation):
                 except Exception as exc:  # the first failure is the one reported
                     log.warning("while freeing saved FMU states: %s", exc)
             if bar is not None:
-                bar.update(k - shown)
+                bar.update(round(k * q, 12) - bar.n)
                 bar.close()
         if forced:
             log.warning(
