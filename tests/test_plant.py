@@ -434,3 +434,24 @@ def test_parameter_check_accepts_defaults_and_rejects_unknown_names():
     P0.replace(com_offset=0.0, rolling_resistance=0.0).check()
     with pytest.raises(TypeError):
         P0.replace(wheel_base=0.2)
+
+
+@pytest.mark.parametrize("h", [1e-7, 5e-6, 1e-5, 2e-4, 2e-3])
+def test_etd_step_agrees_with_classical_rk4_where_both_are_accurate(h):
+    """Tiny substeps once dropped the -(R/L) i term (the small-z branch of the weights).
+
+    Reference: classical RK4 on the full equations with 100 substeps of h/100, accurate to
+    ~(lambda h / 100)^5 there; the ETDRK4 step must agree to its own error, far below the
+    size of the -(R/L) i term it would lose (R/L i h = 1000 * 1 A * h).
+    """
+    p = P0
+    c = model.derived_constants(p)
+    state = model.initial_state(p, v0=0.167, alpha0=0.1)
+    state[model.II_DRIVE], state[model.II_STEER] = 1.0, 0.2
+    fine = list(state)
+    for _ in range(100):
+        fine = model.rk4_step(fine, 3.0, 1.0, h / 100, p, c)
+    etd = model.etd_rk4_step(state, 3.0, 1.0, h, p, c)
+    lost_term = p.resistance_drive / p.inductance_drive * 1.0 * h
+    error = abs(etd[model.II_DRIVE] - fine[model.II_DRIVE])
+    assert error < max(1e-6 * lost_term, 1e-13), (h, error, lost_term)

@@ -383,7 +383,7 @@ def configure(
         step_size: base communication step [s] (scenario: ``base_step``).
         output_interval: recording interval [s], an integer multiple of the step size
             (scenario: ``record_interval``).
-        algorithm: ``"gauss-seidel"`` or ``"jacobi"``.
+        algorithm: ``"gauss-seidel"``, ``"jacobi"`` or ``"adaptive"`` (``docs/scenarios.md``).
         output: the ``"instance.variable"`` names to record (scenario: ``[record]``);
             None keeps the scenario's choice (default: all outputs).
 
@@ -561,7 +561,7 @@ def simulate(
         stop_time: end of the run [s].
         step_size: base communication step [s].
         output_interval: recording interval [s], an integer multiple of the step size.
-        algorithm: ``"gauss-seidel"`` or ``"jacobi"``.
+        algorithm: ``"gauss-seidel"``, ``"jacobi"`` or ``"adaptive"`` (``docs/scenarios.md``).
         output: the ``"instance.variable"`` names to record (None: the scenario's choice,
             by default all outputs).
         output_csv: also write the rows to this CSV file (folders are created); during a

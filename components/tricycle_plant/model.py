@@ -530,20 +530,33 @@ def max_stable_substep(p: PlantParameters, c: DerivedConstants) -> float:
 def _etd_coefficients(rate: float, h: float) -> tuple[float, float, float, float, float, float]:
     """ETDRK4 weights for y' = -rate y + N over a step h (Cox & Matthews, 2002).
 
-    Returns (e_half, q, e_full, f1, f2, f3). For rate h < 1e-2 the stiffness is irrelevant
-    and the classical RK4 weights are returned (the exponential formulas would lose digits
-    to cancellation there).
+    Returns (e_half, q, e_full, f1, f2, f3) with z = -rate h: e_half = exp(z/2),
+    q = h (exp(z/2) - 1) / z, e_full = exp(z) and f_i = h g_i(z) / z^3. For small |z| the
+    closed forms of g_i lose digits to cancellation, so their Taylor series are summed
+    instead (exact to rounding; at z = 0 they are the classical RK4 weights h/6, h/3, h/6).
+
+    Args:
+        rate: R/L of the armature [1/s], > 0.
+        h: the step [s].
     """
     z = -rate * h
-    if -z < 1e-2:
-        return 1.0, 0.5 * h, 1.0, h / 6.0, h / 3.0, h / 6.0
     e_half, e_full = math.exp(0.5 * z), math.exp(z)
-    c = -rate
-    q = (e_half - 1.0) / c
-    scale = 1.0 / (h * h * c**3)
-    f1 = scale * (-4.0 - z + e_full * (4.0 - 3.0 * z + z * z))
-    f2 = scale * 2.0 * (2.0 + z + e_full * (z - 2.0))
-    f3 = scale * (-4.0 - 3.0 * z - z * z + e_full * (4.0 - z))
+    q = h * 0.5 if z == 0.0 else h * math.expm1(0.5 * z) / z
+    if abs(z) < 0.2:
+        # g_i / z^3 = sum over n >= 3 of a_n z^(n-3); 12 terms reach double precision here
+        g1 = g2 = g3 = 0.0
+        zk = 1.0
+        for n in range(3, 15):
+            fn, fn1, fn2 = math.factorial(n), math.factorial(n - 1), math.factorial(n - 2)
+            g1 += (4.0 / fn - 3.0 / fn1 + 1.0 / fn2) * zk
+            g2 += (2.0 / fn1 - 4.0 / fn) * zk
+            g3 += (4.0 / fn - 1.0 / fn1) * zk
+            zk *= z
+        return e_half, q, e_full, h * g1, h * g2, h * g3
+    z3 = z**3
+    f1 = h * (-4.0 - z + e_full * (4.0 - 3.0 * z + z * z)) / z3
+    f2 = h * 2.0 * (2.0 + z + e_full * (z - 2.0)) / z3
+    f3 = h * (-4.0 - 3.0 * z - z * z + e_full * (4.0 - z)) / z3
     return e_half, q, e_full, f1, f2, f3
 
 

@@ -37,6 +37,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "fmi2FunctionTypes.h"
 
@@ -328,5 +329,11 @@ int main(int argc, char **argv) {
         inst[i].free_instance(inst[i].c);
     }
     free(state);
-    return 0;
+    /* End without running the libraries' unload hooks: every pythonfmu FMU library carries
+       its own copy of pythonfmu's interpreter guard, and with several of them in one
+       non-Python process each one finalizes the shared interpreter at unload, which
+       corrupts the heap (seen as "free(): corrupted unsorted chunks" after a complete run
+       with the three FMUs; pythonfmu 0.7). Everything is written and freed by now. */
+    fflush(NULL);
+    _exit(0);
 }
