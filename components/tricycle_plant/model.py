@@ -25,6 +25,7 @@ derivation. In matrix form (eq. (3) of the paper, with the motors' electrical eq
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import asdict, dataclass, fields
 
@@ -527,6 +528,7 @@ def max_stable_substep(p: PlantParameters, c: DerivedConstants) -> float:
     return 0.25 / max(rates)
 
 
+@functools.lru_cache(maxsize=256)  # a run uses a handful of (rate, substep) pairs
 def _etd_coefficients(rate: float, h: float) -> tuple[float, float, float, float, float, float]:
     """ETDRK4 weights for y' = -rate y + N over a step h (Cox & Matthews, 2002).
 
