@@ -207,6 +207,21 @@ class ComponentSlave(Fmi2Slave):
             self._output_cache = self._compute_outputs()
         return self._output_cache[name]
 
+    # -- parameter checks shared by the components -------------------------------------------
+    def _require_positive(self, *names: str) -> None:
+        """Raise ValueError naming the first of these parameters that is not > 0."""
+        for name in names:
+            value = getattr(self, name)
+            if not value > 0.0:
+                raise ValueError(f"{self.modelName}: parameter {name} = {value!r}: must be > 0")
+
+    def _require_choice(self, name: str, choices: tuple[int, ...] = (0, 1)) -> None:
+        """Raise ValueError unless the (integer) parameter is one of ``choices``."""
+        value = getattr(self, name)
+        if value not in choices:
+            allowed = " or ".join(str(c) for c in choices)
+            raise ValueError(f"{self.modelName}: parameter {name} = {value!r}: must be {allowed}")
+
     # -- hooks for the components ---------------------------------------------------------
     def _setup(self) -> None:
         """Check parameters and (re)build the internal state from them."""

@@ -228,7 +228,12 @@ for k, case in enumerate(json.loads(sys.argv[1])):
         fmu.terminate()
         fmu.freeInstance()
     results.append(outcome)
-print("RESULTS " + json.dumps(results))
+print("RESULTS " + json.dumps(results), flush=True)
+# pythonfmu 0.7 releases an instance's Python objects when a call fails and again when the
+# process tears the failed instances down, which can abort the process at exit ("corrupted
+# double-linked list"); what this test checks is already printed, so skip the teardown.
+import os
+os._exit(0)
 """
 
 COMPONENT_CASES = {

@@ -85,15 +85,8 @@ class MotorControl(ComponentSlave):
         self._setup()
 
     def _setup(self) -> None:
-        for name in _POSITIVE:
-            if not getattr(self, name) > 0.0:
-                raise ValueError(
-                    f"MotorControl: parameter {name} = {getattr(self, name)!r}: must be > 0"
-                )
-        if self.steer_mode not in (0, 1):
-            raise ValueError(
-                f"MotorControl: parameter steer_mode = {self.steer_mode!r}: must be 0 or 1"
-            )
+        self._require_positive(*_POSITIVE)
+        self._require_choice("steer_mode")
         self._drive = model.VelocityLoop()
         self._steer = model.VelocityLoop()
         self._started = False  # Omega(0) and the reference models start at the first step

@@ -65,11 +65,7 @@ class PathController(ComponentSlave):
         self._setup()
 
     def _setup(self) -> None:
-        for name in ("l", "v_min", "alpha_max"):
-            if not getattr(self, name) > 0.0:
-                raise ValueError(
-                    f"PathController: parameter {name} = {getattr(self, name)!r}: must be > 0"
-                )
+        self._require_positive("l", "v_min", "alpha_max")
         if not 0.0 < self.approach_angle < math.pi / 2.0:
             raise ValueError(
                 f"PathController: parameter approach_angle = {self.approach_angle!r}: must be "

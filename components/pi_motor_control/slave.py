@@ -91,21 +91,10 @@ class PIMotorControl(ComponentSlave):
         self._setup()
 
     def _setup(self) -> None:
-        for name in _POSITIVE:
-            if not getattr(self, name) > 0.0:
-                raise ValueError(
-                    f"PIMotorControl: parameter {name} = {getattr(self, name)!r}: must be > 0"
-                )
-        if self.steer_mode not in (0, 1):
-            raise ValueError(
-                f"PIMotorControl: parameter steer_mode = {self.steer_mode!r}: must be 0 or 1"
-            )
+        self._require_positive(*_POSITIVE)
+        self._require_choice("steer_mode")
         if self.gain_mode == 0:
-            for name in ("b_drive", "b_steer"):
-                if not getattr(self, name) > 0.0:
-                    raise ValueError(
-                        f"PIMotorControl: parameter {name} = {getattr(self, name)!r}: must be > 0"
-                    )
+            self._require_positive("b_drive", "b_steer")
             for name in ("a_drive", "a_steer"):
                 if not getattr(self, name) >= 0.0:
                     raise ValueError(
