@@ -44,6 +44,7 @@ SECTIONS: list[tuple[str, str, list[str] | None]] = [
             "plot",
             "summary",
             "build_fmus",
+            "end_process",
             "SimulationResult",
             "PLOT_KINDS",
         ],

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import solve_ivp
 
+import wmr_cosim
 from wmr_components.path_controller import model
 
 L, V, V_MIN, ALPHA_MAX = 0.16, 0.167, 0.05, 0.5  # wheelbase, speed, guard, command limit
@@ -79,3 +80,5 @@ def main(argv: list[str] | None = None) -> None:
 
 if __name__ == "__main__":
     main()
+    # results are written; skip pythonfmu's unload hooks at exit (see end_process)
+    wmr_cosim.end_process()

@@ -69,3 +69,5 @@ def main(argv: list[str] | None = None) -> None:
 
 if __name__ == "__main__":
     main()
+    # results are written; skip pythonfmu's unload hooks at exit (see end_process)
+    wmr_cosim.end_process()

@@ -213,3 +213,25 @@ def bad_fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     assert done.returncode == 0, done.stderr
     paths = [Path(line) for line in done.stdout.split()]
     return {Path(s).stem: p for s, p in zip(scripts, paths, strict=True)}
+
+
+# pythonfmu 0.7's FMU libraries run an unload hook at process exit, after Python has been
+# finalized, which can abort a finished process with heap corruption. The test session
+# loads many FMUs in-process, so once pytest has reported, it ends with its own exit status
+# and skips that teardown (the same as wmr_cosim.end_process and the CLI do).
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    session.config.stash[_EXIT_STATUS] = int(exitstatus)
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    status = config.stash.get(_EXIT_STATUS, None)
+    if status is not None:
+        import os
+        import sys
+
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
+
+
+_EXIT_STATUS = pytest.StashKey[int]()

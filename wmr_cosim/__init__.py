@@ -37,6 +37,7 @@ __all__ = [
     "__version__",
     "build_fmus",
     "configure",
+    "end_process",
     "load",
     "plot",
     "simulate",
@@ -46,7 +47,16 @@ __all__ = [
 # public name -> module that defines it
 _EXPORTS = {
     **dict.fromkeys(
-        ("load", "configure", "simulate", "plot", "summary", "build_fmus", "SimulationResult"),
+        (
+            "load",
+            "configure",
+            "simulate",
+            "plot",
+            "summary",
+            "build_fmus",
+            "end_process",
+            "SimulationResult",
+        ),
         "wmr_cosim.api",
     ),
     "PLOT_KINDS": "wmr_cosim.api",

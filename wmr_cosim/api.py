@@ -68,10 +68,11 @@ import copy
 import dataclasses
 import importlib
 import math
+import sys
 import time as _time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
@@ -92,6 +93,7 @@ __all__ = [
     "SimulationResult",
     "build_fmus",
     "configure",
+    "end_process",
     "load",
     "plot",
     "simulate",
@@ -726,3 +728,23 @@ def summary(result: Result, *, scenario: Scenario | str | Path | None = None) ->
     from . import robot
 
     return robot.summary(result, _scenario_of(result, scenario))
+
+
+def end_process(code: int = 0) -> NoReturn:
+    """End a script that ran FMUs, skipping the FMU libraries' unload hooks.
+
+    pythonfmu 0.7's FMU libraries run a hook when the process exits, after Python has been
+    finalized, which can abort a finished script with heap corruption ("corrupted
+    double-linked list"): its results are all written, but the exit status says it failed.
+    Call this last in a script (the examples do) to flush the output and end with ``code``.
+
+    Args:
+        code: the exit status.
+    """
+    import logging
+    import os
+
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)

@@ -238,7 +238,11 @@ def make_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the console script."""
+    """Run one command and return its exit status (for use from Python and tests).
+
+    Args:
+        argv: the arguments after ``wmr-cosim`` (None: ``sys.argv[1:]``).
+    """
     args = make_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(name)s: %(levelname)s: %(message)s")
     try:
@@ -251,5 +255,23 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def entry() -> None:
+    """The console script: :func:`main`, then end the process without library teardown.
+
+    pythonfmu 0.7's FMU libraries run an unload hook at process exit that can abort an
+    otherwise finished process with heap corruption (after the interpreter has been
+    finalized; seen as "free(): corrupted unsorted chunks" once all results were written).
+    The command's work is complete and flushed here, so the process ends with ``os._exit``
+    and the exit status of the command.
+    """
+    import os
+
+    code = main()
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()
