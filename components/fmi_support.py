@@ -122,6 +122,8 @@ class ComponentSlave(Fmi2Slave):
             for vr, v in self.vars.items()
             if isinstance(v, Real) and v.causality == Fmi2Causality.output
         )
+        # every component's state follows from its parameters' start values
+        self._setup()
 
     # -- registration -------------------------------------------------------------------
     def _register(self, port: Port) -> None:

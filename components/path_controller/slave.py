@@ -60,10 +60,6 @@ class PathController(ComponentSlave):
     DEFAULT_STOP_TIME = 20.0
     DEFAULT_STEP = 1e-2
 
-    def __init__(self, **kwargs: Any) -> None:
-        super().__init__(**kwargs)
-        self._setup()
-
     def _setup(self) -> None:
         self._require_positive("l", "v_min", "alpha_max")
         if not 0.0 < self.approach_angle < math.pi / 2.0:

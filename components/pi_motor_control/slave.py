@@ -86,10 +86,6 @@ class PIMotorControl(ComponentSlave):
     DEFAULT_STOP_TIME = 1.0
     DEFAULT_STEP = 1e-3
 
-    def __init__(self, **kwargs: Any) -> None:
-        super().__init__(**kwargs)
-        self._setup()
-
     def _setup(self) -> None:
         self._require_positive(*_POSITIVE)
         self._require_choice("steer_mode")

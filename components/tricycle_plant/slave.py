@@ -111,10 +111,6 @@ class TricyclePlant(ComponentSlave):
     DEFAULT_STOP_TIME = 2.0
     DEFAULT_STEP = 1e-3
 
-    def __init__(self, **kwargs: Any) -> None:
-        super().__init__(**kwargs)
-        self._setup()
-
     def _params(self) -> model.PlantParameters:
         return model.PlantParameters(
             **{f.name: float(getattr(self, f.name)) for f in fields(model.PlantParameters)}
