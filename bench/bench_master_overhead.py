@@ -3,8 +3,10 @@
 A chain of N trivial pass-through FMUs (y = u), fed by a constant, every output recorded at
 every step. The floor is the least a Python master must do: for each FMU and step, one
 fmi2SetReal, one fmi2DoStep, one fmi2GetReal through fmpy's raw ctypes function pointers with
-preallocated buffers, and a copy of the outputs into a preallocated NumPy array. Both run
-side by side in this process, alternating, and the medians are compared.
+preallocated buffers, and a copy of the outputs into a preallocated NumPy array. Since the
+master calls the same C functions through cffi pointers, the floor is also measured that way
+(the cffi floor), and the master is compared with the lower of the two. All run side by side
+in this process, alternating, and the medians are compared.
 
 Run by hand: ``python bench/bench_master_overhead.py [--fmus 5] [--steps 20000]``.
 """
@@ -16,6 +18,7 @@ import ctypes
 import shutil
 import tempfile
 
+import cffi
 import fmpy
 import numpy as np
 from common import build_bench_fmu, median_time, write_json
@@ -38,7 +41,19 @@ def ours(fmu: str, n_fmus: int, n_steps: int, h: float) -> None:
         sim.run()
 
 
-def floor(fmu: str, n_fmus: int, n_steps: int, h: float) -> None:
+FFI = cffi.FFI()
+_SIGNATURES = {
+    "set": "int (*)(void *, const unsigned int *, size_t, const double *)",
+    "step": "int (*)(void *, double, double, int)",
+    "get": "int (*)(void *, const unsigned int *, size_t, double *)",
+}
+
+
+def _cffi(fn: object, kind: str) -> object:
+    return FFI.cast(_SIGNATURES[kind], ctypes.cast(fn, ctypes.c_void_p).value)
+
+
+def floor(fmu: str, n_fmus: int, n_steps: int, h: float, use_cffi: bool = False) -> None:
     md = fmpy.read_model_description(fmu)
     unzip = fmpy.extract(fmu)
     try:
@@ -71,6 +86,14 @@ def floor(fmu: str, n_fmus: int, n_steps: int, h: float) -> None:
             )
             for s in slaves
         ]
+        if use_cffi:
+            calls = [
+                (FFI.cast("void *", c), _cffi(sr, "set"), _cffi(ds, "step"), _cffi(gr, "get"))
+                for c, sr, ds, gr in calls
+            ]
+            vr_u = FFI.cast("unsigned int *", ctypes.addressof(vr_u))
+            vr_y = FFI.cast("unsigned int *", ctypes.addressof(vr_y))
+            bufs = [FFI.cast("double *", ctypes.addressof(b)) for b in bufs]
         for n in range(n_steps):
             t = n * h
             for i, (c, set_real, do_step, get_real) in enumerate(calls):
@@ -94,24 +117,29 @@ def main() -> None:
     fmu = str(build_bench_fmu("bench_passthrough.py"))
     h = 1e-3
     per = args.fmus * args.steps
-    ours_t, floor_t = [], []
-    for _ in range(args.repeats):  # alternate so that machine noise hits both alike
+    ours_t, floor_t, cffi_t = [], [], []
+    for _ in range(args.repeats):  # alternate so that machine noise hits all alike
         ours_t.append(median_time(lambda: ours(fmu, args.fmus, args.steps, h), 1)[0])
         floor_t.append(median_time(lambda: floor(fmu, args.fmus, args.steps, h), 1)[0])
+        cffi_t.append(median_time(lambda: floor(fmu, args.fmus, args.steps, h, True), 1)[0])
     ours_us = 1e6 * float(np.median(ours_t)) / per
     floor_us = 1e6 * float(np.median(floor_t)) / per
+    cffi_us = 1e6 * float(np.median(cffi_t)) / per
+    best = min(floor_us, cffi_us)
     data = {
         "fmus": args.fmus,
         "steps": args.steps,
         "repeats": args.repeats,
         "ours_us_per_fmu_step": ours_us,
-        "floor_us_per_fmu_step": floor_us,
-        "ratio": ours_us / floor_us,
-        "note": "wall time includes loading, instantiation and teardown for both",
+        "floor_ctypes_us_per_fmu_step": floor_us,
+        "floor_cffi_us_per_fmu_step": cffi_us,
+        "ratio": ours_us / best,
+        "ratio_to_ctypes_floor": ours_us / floor_us,
+        "note": "wall time includes loading, instantiation and teardown for all",
     }
     print(
-        f"ours {ours_us:.2f} us, floor {floor_us:.2f} us per FMU and step, "
-        f"ratio {ours_us / floor_us:.3f}"
+        f"ours {ours_us:.2f} us, floor {floor_us:.2f} us (ctypes) / {cffi_us:.2f} us (cffi) "
+        f"per FMU and step; ratio to the lower floor {ours_us / best:.3f}"
     )
     print(write_json("master_overhead", data))
 

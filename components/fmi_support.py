@@ -57,6 +57,9 @@ class Port:
     string: bool = False
 
 
+# value-reference lists memoized per instance by get_real/set_real
+_MAX_PLANS = 64
+
 _CAUSALITY = {
     "input": Fmi2Causality.input,
     "output": Fmi2Causality.output,
@@ -122,6 +125,9 @@ class ComponentSlave(Fmi2Slave):
             for vr, v in self.vars.items()
             if isinstance(v, Real) and v.causality == Fmi2Causality.output
         )
+        self._real_settable = frozenset(self._real_names) - self._real_outputs
+        self._get_plans: dict[tuple[int, ...], Any] = {}
+        self._set_plans: dict[tuple[int, ...], Any] = {}
         # every component's state follows from its parameters' start values
         self._setup()
 
@@ -173,32 +179,53 @@ class ComponentSlave(Fmi2Slave):
     # check each variable's type and call a getter/setter closure per value). Anything not a
     # plain Real goes to the generic version, which raises pythonfmu's usual TypeError.
     def get_real(self, vrs: list[int]) -> list[float]:
+        # a host asks for the same few value-reference lists every step: each list is
+        # classified once (a plan), then answered with one dictionary lookup per value
+        key = tuple(vrs)
+        names = self._get_plans.get(key)
+        if names is None:
+            names = self._plan(self._get_plans, key, self._real_outputs)
+        if names is False:  # not all Real outputs: inputs/parameters too, or unknown ones
+            return self._get_real_mixed(vrs)
+        cache = self._output_cache
+        if cache is None:
+            cache = self._outputs_now()
+        return [cache[name] for name in names]
+
+    def set_real(self, vrs: list[int], values: list[float]) -> None:
+        key = tuple(vrs)
+        names = self._set_plans.get(key)
+        if names is None:
+            names = self._plan(self._set_plans, key, self._real_settable)
+        if names is False or len(values) != len(names):
+            super().set_real(vrs, values)  # the generic path rejects or routes them
+            return
+        self.__dict__.update(zip(names, values, strict=True))
+        self._output_cache = None  # outputs may depend directly on these values
+
+    def _plan(
+        self, plans: dict[tuple[int, ...], Any], key: tuple[int, ...], allowed: frozenset[int]
+    ) -> tuple[str, ...] | bool:
+        """The variable names for ``key`` if all are in ``allowed``, else False (memoized)."""
+        plan: tuple[str, ...] | bool = (
+            tuple(self._real_names[vr] for vr in key) if all(vr in allowed for vr in key) else False
+        )
+        if len(plans) < _MAX_PLANS:  # a host that varies its lists must not grow this forever
+            plans[key] = plan
+        return plan
+
+    def _get_real_mixed(self, vrs: list[int]) -> list[float]:
         names, outputs = self._real_names, self._real_outputs
-        if not vrs:
-            return []
         try:
-            if all(vr in outputs for vr in vrs):
-                if self._output_cache is None:
-                    self._output(names[vrs[0]])  # computes and caches all outputs
-                cache = self._output_cache
-                return [float(cache[names[vr]]) for vr in vrs]
             return [
                 float(self._output(names[vr]) if vr in outputs else getattr(self, names[vr]))
                 for vr in vrs
             ]
         except KeyError:
-            return super().get_real(vrs)
+            return super().get_real(vrs)  # raises pythonfmu's error for an unknown reference
 
-    def set_real(self, vrs: list[int], values: list[float]) -> None:
-        names, outputs = self._real_names, self._real_outputs
-        if any(vr not in names or vr in outputs for vr in vrs):
-            super().set_real(vrs, values)  # the generic path rejects or routes them
-            return
-        for vr, value in zip(vrs, values, strict=True):
-            object.__setattr__(self, names[vr], value)
-        self._output_cache = None  # outputs may depend directly on these values
-
-    def _output(self, name: str) -> float:
+    def _outputs_now(self) -> dict[str, float]:
+        """The output cache, computed from the current state and inputs if stale."""
         if self._output_cache is None:
             if not self._initialized:
                 # initialization mode: outputs follow the start values and parameters set so
@@ -207,7 +234,10 @@ class ComponentSlave(Fmi2Slave):
                 with contextlib.suppress(ValueError):
                     self._setup()
             self._output_cache = self._compute_outputs()
-        return self._output_cache[name]
+        return self._output_cache
+
+    def _output(self, name: str) -> float:
+        return self._outputs_now()[name]
 
     # -- parameter checks shared by the components -------------------------------------------
     def _require_positive(self, *names: str) -> None:

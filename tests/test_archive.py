@@ -85,6 +85,19 @@ def test_a_good_archive_is_extracted_with_the_executable_bit_kept(tmp_path):
     assert [i.filename for i in check_archive(archive)][:2] == [n for n, _ in GOOD]
 
 
+def test_skipped_entries_are_checked_but_not_written(tmp_path):
+    entries = [*GOOD, ("binaries/win64/m.dll", b"MZ"), ("binaries/linux64/m.so", b"ELF")]
+    archive = make_zip(tmp_path / "a.fmu", entries)
+    dest = safe_extract(archive, tmp_path / "out", skip=lambda n: n.startswith("binaries/win64/"))
+    written = sorted(str(p.relative_to(dest)) for p in dest.rglob("*") if p.is_file())
+    assert written == ["binaries/linux64/m.so", "modelDescription.xml", "resources/a.txt"]
+    # skipping is not a way around the checks: an unsafe entry is refused even if skipped
+    bad = make_zip(tmp_path / "b.fmu", [*GOOD, ("binaries/../../escape", b"x")])
+    with pytest.raises(UnsafeArchiveError, match="'..' component"):
+        safe_extract(bad, tmp_path / "out2", skip=lambda n: n.startswith("binaries/"))
+    assert not (tmp_path / "out2").exists()
+
+
 def test_zip_bomb_by_ratio_is_refused(tmp_path):
     # 20 MB of zeros deflate to ~20 kB: a ratio of ~1000 (the limit), here set lower
     archive = make_zip(tmp_path / "bomb.zip", [("resources/zeros.bin", bytes(20_000_000))])

@@ -696,3 +696,63 @@ def test_helper_fmus_pass_fmpy_validation(helper_fmus):
 
     for name, path in helper_fmus.items():
         assert validate_fmu(str(path)) == [], name
+
+
+# --- the inner loop's two call paths and its schedule ----------------------------------------
+
+
+def _two_rate_system(fmus, stop: float = 1.2) -> CoSimulation:
+    """Clocks at periods 3 h and 4 h (common period 12 h) feeding integrators."""
+    return CoSimulation(
+        [
+            spec("slow", fmus["clock"], step_multiple=3),
+            spec("slower", fmus["clock"], step_multiple=4),
+            spec("a", fmus["integrator"]),
+            spec("b", fmus["integrator"], step_multiple=2),
+        ],
+        [conn("slow.t_end", "a.u"), conn("slower.t_end", "b.u")],
+        stop_time=stop,
+        base_step=0.01,
+    )
+
+
+def test_schedule_over_the_common_period_steps_each_instance_on_its_own_grid(fmus):
+    result = _two_rate_system(fmus).run()
+    rows = np.arange(len(result["time"]))
+    for name, m in (("slow", 3), ("slower", 4)):
+        np.testing.assert_array_equal(result[f"{name}.n_steps"], -(-rows // m))
+        assert set(result[f"{name}.h_last"][1:]) == {m * 0.01}
+
+
+def test_schedule_fallback_for_long_common_periods_gives_the_same_run(fmus, monkeypatch):
+    import wmr_cosim.master as master
+
+    scheduled = _two_rate_system(fmus).run()
+    monkeypatch.setattr(master, "_MAX_SCHEDULE", 5)  # below the common period of 12
+    on_the_fly = _two_rate_system(fmus).run()
+    for name in scheduled.variables:
+        np.testing.assert_array_equal(on_the_fly[name], scheduled[name], err_msg=name)
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_cffi_and_ctypes_calls_give_bit_identical_runs(fmus, monkeypatch, algorithm):
+    import wmr_cosim.master as master
+
+    def system() -> CoSimulation:
+        return CoSimulation(
+            [spec("integ", fmus["integrator"], x0=1.0), spec("gain", fmus["gain"], k=-2.0)],
+            [conn("integ.x", "gain.u"), conn("gain.y", "integ.u")],
+            stop_time=1.0,
+            base_step=0.01,
+            algorithm=algorithm,
+        )
+
+    assert master._FFI is not None  # cffi is a dependency: the fast path is the tested one
+    fast = system().run()
+    monkeypatch.setattr(master, "_FFI", None)
+    slow = system().run()
+    assert fast.variables == slow.variables
+    for name in fast.variables:
+        np.testing.assert_array_equal(fast[name], slow[name], err_msg=name)
+    if algorithm == "gauss-seidel":  # and it is the recursion of the test above
+        np.testing.assert_allclose(fast["integ.x"], (1 - 2.0 * 0.01) ** np.arange(101), rtol=1e-12)

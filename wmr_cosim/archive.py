@@ -27,6 +27,7 @@ import os
 import shutil
 import stat
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -181,11 +182,16 @@ def check_archive(
 
 
 def safe_extract(
-    path: str | Path, dest: str | Path, *, limits: ArchiveLimits = DEFAULT_LIMITS
+    path: str | Path,
+    dest: str | Path,
+    *,
+    limits: ArchiveLimits = DEFAULT_LIMITS,
+    skip: Callable[[str], bool] | None = None,
 ) -> Path:
     """Extract a ZIP archive into ``dest`` after checking every entry; return ``dest``.
 
-    ``dest`` must not exist yet or be an empty folder. Nothing is written if the checks fail;
+    ``skip(name)`` true: the entry is checked like all others but not written (an FMU's
+    binaries for other platforms, say). ``dest`` must not exist yet or be an empty folder. Nothing is written if the checks fail;
     if extraction fails half-way (a corrupt entry, a full disk, an entry that expands beyond
     its declared size), everything written is removed and :class:`ArchiveError` is raised.
     """
@@ -201,7 +207,8 @@ def safe_extract(
             dest.mkdir(parents=True, exist_ok=True)
             root = dest.resolve()
             for info in infos:
-                _extract_one(zf, info, root, path)
+                if skip is None or not skip(info.filename):
+                    _extract_one(zf, info, root, path)
         except BaseException as exc:
             if created:
                 shutil.rmtree(dest, ignore_errors=True)

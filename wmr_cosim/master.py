@@ -37,11 +37,14 @@ passed to an FMU input: :class:`NonFiniteValueError` (an :class:`FMUError`) name
 where its value came from and the time. After any failure the rows recorded so far are on the
 exception as ``err.result`` and in ``output_csv``.
 
-The inner loop calls fmpy's raw ctypes function pointers (``FMU2Slave._functions``) with
-preallocated value-reference arrays and buffers, batching all Real inputs (and all Real
-outputs) of an instance in one call; the output buffers are views into one NumPy array, from
-which a row is recorded with one ``memmove`` (or one ``numpy.take`` if the recorded columns
-are not the first slots of that array in order).
+The inner loop calls the FMU's functions that fmpy loaded (``FMU2Slave._functions``) through
+cffi function pointers of the same addresses (a call costs 0.2-0.5 us less than through
+ctypes, see docs/performance.md), with preallocated value-reference arrays and buffers,
+batching all Real inputs (and all Real outputs) of an instance in one call; the output
+buffers are views into one NumPy array, from which a row is recorded with one ``memmove`` (or
+one ``numpy.take`` if the recorded columns are not the first slots of that array in order).
+The instances due at each step come from a schedule precomputed over the common period of
+their step multiples.
 """
 
 from __future__ import annotations
@@ -65,6 +68,13 @@ from typing import Any
 
 import fmpy
 import numpy as np
+
+try:
+    import cffi
+
+    _FFI: Any = cffi.FFI()
+except ImportError:  # a dependency, but the ctypes calls work without it (only slower)
+    _FFI = None
 from fmpy.fmi2 import (
     FMU2Slave,
     fmi2Boolean,
@@ -126,6 +136,7 @@ _GRID_TOL = 1e-9
 _PROGRESS_PERIOD = 0.1  # s of wall time between progress-bar updates
 _FLUSH_PERIOD = 1.0  # s of wall time between CSV flushes (the promise is at most 2 s)
 _LOG_LINES = 5  # FMU log messages quoted in an FMUError
+_MAX_SCHEDULE = 10_000  # longest common period of the step multiples given a per-phase list
 
 
 @dataclass
@@ -252,6 +263,18 @@ class _Plan:
         )
 
 
+def _other_platform_binary(name: str) -> bool:
+    """An FMU entry the run never loads: a binary for another platform (not extracted)."""
+    parts = name.split("/")
+    return len(parts) > 2 and parts[0] == "binaries" and parts[1] != fmpy.platform
+
+
+# Model descriptions read in this process, keyed by (path, mtime, size), oldest first: a
+# sweep's runs or repeated runs in one session parse each FMU's XML once.
+_MD_CACHE: dict[tuple[Path, int, int], Any] = {}
+_MD_CACHE_SIZE = 64
+
+
 # --------------------------------------------------------------------------------------------
 # Runtime: one loaded FMU instance with its preallocated buffers.
 
@@ -274,6 +297,26 @@ def _raw_function(fmu: FMU2Slave, name: str) -> Callable[..., int]:
             return getattr(exc, "status", _ERROR)
 
     return call
+
+
+# C signatures of the three calls of the inner loop (fmi2Status is an int-sized enum).
+_HOT_SIGNATURES = {
+    "fmi2SetReal": "int (*)(void *, const unsigned int *, size_t, const double *)",
+    "fmi2DoStep": "int (*)(void *, double, double, int)",
+    "fmi2GetReal": "int (*)(void *, const unsigned int *, size_t, double *)",
+}
+
+
+def _hot_function(fn: Any, name: str) -> Any:
+    """A cffi pointer to the same C function as fmpy's ctypes pointer ``fn``, or None.
+
+    None when cffi is missing or ``fn`` is not a plain ctypes function pointer (then the
+    caller keeps the ctypes call and its buffers).
+    """
+    if _FFI is None or not isinstance(fn, ctypes._CFuncPtr):
+        return None
+    address = ctypes.cast(fn, ctypes.c_void_p).value
+    return _FFI.cast(_HOT_SIGNATURES[name], address) if address else None
 
 
 @dataclass
@@ -482,25 +525,56 @@ class _Slave:
                 buf = (ctype * len(feeds))()
                 copies = tuple((j, f.slot) for j, f in enumerate(feeds))
                 self.in_generic.append((kind, vr, len(feeds), buf, copies))
+        self._prepare_hot_calls()
+
+    def _prepare_hot_calls(self) -> None:
+        """The inner loop's three calls and their arguments, through cffi where possible.
+
+        The cffi pointers address the same memory as the ctypes arrays above (which stay
+        alive with this object), so both views always agree.
+        """
+        names = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")
+        hot = [_hot_function(self.fn[name], name) for name in names]
+        if any(f is None for f in hot):
+            self.hot_fn = tuple(self.fn[name] for name in names)
+            self.hot_component: Any = self.component
+            self.hot_in_vr: Any = self.in_real_vr
+            self.hot_in_buf: Any = self.in_real_buf
+            self.hot_out_vr: Any = self.out_real_vr
+            self.hot_out_buf: Any = self.out_real_buf
+            self.hot_conn_vr: Any = self.conn_real_vr
+            return
+
+        def pointer(ctype: str, array: Any) -> Any:
+            return _FFI.cast(ctype, ctypes.addressof(array))
+
+        self.hot_fn = tuple(hot)
+        self.hot_component = _FFI.cast("void *", self.component)
+        self.hot_in_vr = pointer("unsigned int *", self.in_real_vr)
+        self.hot_in_buf = pointer("double *", self.in_real_buf)
+        self.hot_out_vr = pointer("unsigned int *", self.out_real_vr)
+        self.hot_out_buf = pointer("double *", self.out_real_buf)
+        self.hot_conn_vr = pointer("unsigned int *", self.conn_real_vr)
 
     def fast_record(self) -> tuple[Any, ...]:
         """The fields the inner loop unpacks (tuple unpacking beats attribute access)."""
+        set_real, do_step, get_real = self.hot_fn
         return (
             self,
             self.step_multiple,
-            self.component,
-            self.fn["fmi2SetReal"],
-            self.in_real_vr,
+            self.hot_component,
+            set_real,
+            self.hot_in_vr,
             self.in_real_n,
-            self.in_real_buf,
+            self.hot_in_buf,
             self.in_real_copies,
             self.in_real_sources,
-            self.fn["fmi2DoStep"],
+            do_step,
             self.step_size,
-            self.fn["fmi2GetReal"],
-            self.out_real_vr,
+            get_real,
+            self.hot_out_vr,
             self.out_real_n,
-            self.out_real_buf,
+            self.hot_out_buf,
             bool(self.in_generic),
             bool(self.out_generic),
         )
@@ -512,7 +586,7 @@ class _Slave:
         only these (they are the prefix of its output buffer); the rest are read when a row
         is recorded.
         """
-        return self.conn_real_vr, self.conn_real_n
+        return self.hot_conn_vr, self.conn_real_n
 
     # -- calls used outside the inner loop --------------------------------------------------
 
@@ -709,7 +783,7 @@ class CoSimulation:
         self.output_csv = None if output_csv is None else Path(output_csv)
         self.progress = progress
         self.fmu_logging = fmu_logging
-        self._md_cache: dict[tuple[Path, int, int], Any] = {}
+        self._md_cache: dict[tuple[Path, int, int], Any] = _MD_CACHE
         self._tmpdirs: list[Path] = []
 
     # -- context management -----------------------------------------------------------------
@@ -773,6 +847,8 @@ class CoSimulation:
                 f"no binary for this platform ({binary} missing; the FMU supports: {platforms})",
                 path=path,
             )
+        if len(self._md_cache) >= _MD_CACHE_SIZE:
+            self._md_cache.pop(next(iter(self._md_cache)))
         self._md_cache[key] = md
         return md
 
@@ -1178,7 +1254,7 @@ class CoSimulation:
             if path not in unzipped:
                 target = tmp / f"{k}_{ip.name}"
                 try:
-                    unzipped[path] = safe_extract(path, target)
+                    unzipped[path] = safe_extract(path, target, skip=_other_platform_binary)
                 except ArchiveError as exc:
                     raise FMULoadError(
                         f"cannot extract the FMU: {exc.reason}", path=ip.spec.fmu
@@ -1234,14 +1310,31 @@ class CoSimulation:
     ) -> None:
         """The macro steps (see the module docstring); statuses are checked after each call."""
         by_name = {s.name: s for s in slaves}
-        fast = [by_name[name].fast_record() for name in plan.order]
-        # per instance: the connected-outputs read used on steps that record no row; an
-        # instance with a longer period always reads everything (its reads must cover rows
-        # recorded while it is between communication points)
-        partial = [
-            by_name[name].connected_reads() if by_name[name].step_multiple == 1 else None
-            for name in plan.order
-        ]
+        ordered = [by_name[name] for name in plan.order]
+        # Per instance, the fields the loop unpacks. On steps that record no row an instance
+        # stepping every base step reads only its connected outputs; one with a longer period
+        # always reads everything (its reads must cover rows recorded between its points).
+        fields = []
+        for slave in ordered:
+            (_s, _m, c, sr, ivr, nin, ibuf, copies, sources,
+             ds, hh, gr, ovr, nout, obuf, gin, gout) = slave.fast_record()  # fmt: skip
+            cvr, cn = slave.connected_reads() if slave.step_multiple == 1 else (ovr, nout)
+            fields.append(
+                (slave, c, sr, ivr, nin, ibuf, copies, sources, ds, hh, gr, ovr, nout, cvr, cn,
+                 obuf, gin, gout)
+            )  # fmt: skip
+        # The instances due at each phase of the common period, in execution order, so the
+        # loop needs no per-instance modulo test. Periods with no short common multiple fall
+        # back to one list per step built on the fly.
+        period = math.lcm(*(s.step_multiple for s in ordered))
+        if period <= _MAX_SCHEDULE:
+            schedule = [
+                [f for f, s in zip(fields, ordered, strict=True) if k % s.step_multiple == 0]
+                for k in range(period)
+            ]
+        else:
+            schedule = None
+        multiples = [s.step_multiple for s in ordered]
         state_c = slaves[0].state_c
         rows = recorder.rows
         rec_slots = plan.record_slots
@@ -1274,12 +1367,15 @@ class CoSimulation:
         try:
             for n in range(n_steps):
                 t = t0 + n * h
+                recording = n + 1 == next_record
+                if schedule is not None:
+                    due = schedule[n % period]
+                else:
+                    due = [f for f, m in zip(fields, multiples, strict=True) if n % m == 0]
                 if jacobi:
                     # Jacobi: every due instance gets inputs from the values held at t_n first.
-                    for (slave, m, c, sr, ivr, nin, ibuf, copies, sources,
-                         _ds, _hh, _gr, _ovr, _nout, _obuf, gin, _gout) in fast:  # fmt: skip
-                        if n % m:
-                            continue
+                    for (slave, c, sr, ivr, nin, ibuf, copies, sources, _ds, _hh, _gr,
+                         _ovr, _nout, _cvr, _cn, _obuf, gin, _gout) in due:  # fmt: skip
                         if nin:
                             bad = 0.0  # v - v is 0.0 for finite v, NaN for NaN and inf
                             for j, k in copies:
@@ -1297,21 +1393,15 @@ class CoSimulation:
                                 slave.check(status, "fmi2SetReal", t)
                         if gin:
                             slave.set_generic_inputs(t)
-                    for (slave, m, c, _sr, _ivr, _nin, _ibuf, _copies, _sources,
-                         ds, hh, _gr, _ovr, _nout, _obuf, _gin, _gout) in fast:  # fmt: skip
-                        if n % m:
-                            continue
+                    for (slave, c, _sr, _ivr, _nin, _ibuf, _copies, _sources, ds, hh, _gr,
+                         _ovr, _nout, _cvr, _cn, _obuf, _gin, _gout) in due:  # fmt: skip
                         status = ds(c, t, hh, fmi2True)
                         if status:
                             slave.check(status, "fmi2DoStep", t)
-                    recording = n + 1 == next_record
-                    for record_fields, part in zip(fast, partial, strict=True):
-                        (slave, m, c, _sr, _ivr, _nin, _ibuf, _copies, _sources,
-                         _ds, _hh, gr, ovr, nout, obuf, _gin, gout) = record_fields  # fmt: skip
-                        if n % m:
-                            continue
-                        if part is not None and not recording:
-                            ovr, nout = part
+                    for (slave, c, _sr, _ivr, _nin, _ibuf, _copies, _sources, _ds, _hh, gr,
+                         ovr, nout, cvr, cn, obuf, _gin, gout) in due:  # fmt: skip
+                        if not recording:
+                            ovr, nout = cvr, cn
                         if nout:
                             status = gr(c, ovr, nout, obuf)
                             if status:
@@ -1319,14 +1409,8 @@ class CoSimulation:
                         if gout:
                             slave.read_generic_outputs(t)
                 else:
-                    recording = n + 1 == next_record
-                    for record_fields, part in zip(fast, partial, strict=True):
-                        (slave, m, c, sr, ivr, nin, ibuf, copies, sources,
-                         ds, hh, gr, ovr, nout, obuf, gin, gout) = record_fields  # fmt: skip
-                        if n % m:
-                            continue
-                        if part is not None and not recording:
-                            ovr, nout = part
+                    for (slave, c, sr, ivr, nin, ibuf, copies, sources, ds, hh, gr,
+                         ovr, nout, cvr, cn, obuf, gin, gout) in due:  # fmt: skip
                         if nin:
                             bad = 0.0  # v - v is 0.0 for finite v, NaN for NaN and inf
                             for j, k in copies:
@@ -1347,6 +1431,8 @@ class CoSimulation:
                         status = ds(c, t, hh, fmi2True)
                         if status:
                             slave.check(status, "fmi2DoStep", t)
+                        if not recording:
+                            ovr, nout = cvr, cn
                         if nout:
                             status = gr(c, ovr, nout, obuf)
                             if status:
