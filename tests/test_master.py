@@ -747,9 +747,9 @@ def test_cffi_and_ctypes_calls_give_bit_identical_runs(fmus, monkeypatch, algori
             algorithm=algorithm,
         )
 
-    assert master._FFI is not None  # cffi is a dependency: the fast path is the tested one
+    assert master._ffi() is not None  # cffi is a dependency: the fast path is the tested one
     fast = system().run()
-    monkeypatch.setattr(master, "_FFI", None)
+    monkeypatch.setattr(master, "_ffi", lambda: None)
     slow = system().run()
     assert fast.variables == slow.variables
     for name in fast.variables:

@@ -191,9 +191,10 @@ def safe_extract(
     """Extract a ZIP archive into ``dest`` after checking every entry; return ``dest``.
 
     ``skip(name)`` true: the entry is checked like all others but not written (an FMU's
-    binaries for other platforms, say). ``dest`` must not exist yet or be an empty folder. Nothing is written if the checks fail;
-    if extraction fails half-way (a corrupt entry, a full disk, an entry that expands beyond
-    its declared size), everything written is removed and :class:`ArchiveError` is raised.
+    binaries for other platforms, say). ``dest`` must not exist yet or be an empty folder.
+    Nothing is written if the checks fail; if extraction fails half-way (a corrupt entry, a
+    full disk, an entry that expands beyond its declared size), everything written is removed
+    and :class:`ArchiveError` is raised.
     """
     path, dest = Path(path), Path(dest)
     with _open(path) as zf:

@@ -42,7 +42,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment, root
 
 from wmr_components.motor_control import model as motor_model
 from wmr_components.motor_control.slave import PORTS as MOTOR_PORTS
@@ -622,6 +621,8 @@ def equilibrium(setup: LoopSetup) -> OperatingPoint:
     m = setup.motor
     guess = np.array([0, 0, 0, v, 0, i_d, 0, u_d / (m["ka"] * m["kv"]), 0], dtype=float)
     scale = np.maximum(np.abs(guess), 1e-3)
+    from scipy.optimize import root  # here: importing scipy.optimize costs 0.4 s at start-up
+
     sol = root(lambda s: rhs(s * scale), guess / scale, method="hybr", tol=1e-14)
     z = sol.x * scale
     residual = float(np.max(np.abs(rhs(z))))
@@ -717,6 +718,8 @@ class DesignCheck:
 
 
 def _assign(targets: Sequence[Pole], eig: Sequence[complex]) -> list[tuple[Pole, complex, float]]:
+    from scipy.optimize import linear_sum_assignment  # as in the steady state above
+
     cost = np.array([[abs(e - t.value) / abs(t.value) for e in eig] for t in targets])
     rows, cols = linear_sum_assignment(cost)
     return [

@@ -68,13 +68,6 @@ from typing import Any
 
 import fmpy
 import numpy as np
-
-try:
-    import cffi
-
-    _FFI: Any = cffi.FFI()
-except ImportError:  # a dependency, but the ctypes calls work without it (only slower)
-    _FFI = None
 from fmpy.fmi2 import (
     FMU2Slave,
     fmi2Boolean,
@@ -307,16 +300,32 @@ _HOT_SIGNATURES = {
 }
 
 
+_FFI: Any = None  # cffi.FFI(), made on first use (creating it costs 20 ms of start-up)
+
+
+def _ffi() -> Any:
+    """The cffi instance, or None if cffi is missing (the ctypes calls work, only slower)."""
+    global _FFI
+    if _FFI is None:
+        try:
+            import cffi
+        except ImportError:
+            return None
+        _FFI = cffi.FFI()
+    return _FFI
+
+
 def _hot_function(fn: Any, name: str) -> Any:
     """A cffi pointer to the same C function as fmpy's ctypes pointer ``fn``, or None.
 
     None when cffi is missing or ``fn`` is not a plain ctypes function pointer (then the
     caller keeps the ctypes call and its buffers).
     """
-    if _FFI is None or not isinstance(fn, ctypes._CFuncPtr):
+    ffi = _ffi()
+    if ffi is None or not isinstance(fn, ctypes._CFuncPtr):
         return None
     address = ctypes.cast(fn, ctypes.c_void_p).value
-    return _FFI.cast(_HOT_SIGNATURES[name], address) if address else None
+    return ffi.cast(_HOT_SIGNATURES[name], address) if address else None
 
 
 @dataclass
@@ -545,11 +554,13 @@ class _Slave:
             self.hot_conn_vr: Any = self.conn_real_vr
             return
 
+        ffi = _ffi()
+
         def pointer(ctype: str, array: Any) -> Any:
-            return _FFI.cast(ctype, ctypes.addressof(array))
+            return ffi.cast(ctype, ctypes.addressof(array))
 
         self.hot_fn = tuple(hot)
-        self.hot_component = _FFI.cast("void *", self.component)
+        self.hot_component = ffi.cast("void *", self.component)
         self.hot_in_vr = pointer("unsigned int *", self.in_real_vr)
         self.hot_in_buf = pointer("double *", self.in_real_buf)
         self.hot_out_vr = pointer("unsigned int *", self.out_real_vr)

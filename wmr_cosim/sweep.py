@@ -1070,7 +1070,11 @@ def _serve() -> None:
     while True:
         task = _recv(tasks)
         if task is None:
-            return
+            # end without the interpreter's teardown: it would run the FMU libraries' unload
+            # hooks, which abort some finished processes (docs/importing.md), and costs time
+            answers.close()
+            sys.stderr.flush()
+            os._exit(0)
         print(f"--- run {task['index']} ({task['run_id']})", file=sys.stderr, flush=True)
         _send(answers, _execute(task))
 
