@@ -27,7 +27,9 @@ import contextlib
 import copy
 import ctypes
 import math
+import operator
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
@@ -59,6 +61,32 @@ class Port:
 
 # value-reference lists memoized per instance by get_real/set_real
 _MAX_PLANS = 64
+
+
+def _setter(names: tuple[str, ...]) -> Callable[[Any, list[float]], None]:
+    """A function ``f(slave, values)`` that sets the attributes ``names`` from ``values``.
+
+    Generated as one unpacking assignment (``self.a, self.b, = values``, as dataclasses
+    generate their methods): 3 to 4 times cheaper than a loop of setattr calls, on the call
+    every host makes every step. ``names`` are our own ports' names, checked to be plain
+    identifiers.
+    """
+    if not all(name.isidentifier() and not name.startswith("__") for name in names):
+        raise ValueError(f"not attribute names: {names!r}")
+    targets = "".join(f"self.{name}, " for name in names)
+    namespace: dict[str, Any] = {}
+    exec(f"def set_values(self, values):\n    {targets}= values\n", namespace)  # noqa: S102
+    return namespace["set_values"]
+
+
+def _getter(names: tuple[str, ...]) -> Callable[[dict[str, float]], list[float]]:
+    """A function from the output cache to the values of ``names``, as a list."""
+    if len(names) == 1:
+        name = names[0]
+        return lambda cache: [cache[name]]
+    pick = operator.itemgetter(*names)
+    return lambda cache: list(pick(cache))
+
 
 _CAUSALITY = {
     "input": Fmi2Causality.input,
@@ -128,6 +156,8 @@ class ComponentSlave(Fmi2Slave):
         self._real_settable = frozenset(self._real_names) - self._real_outputs
         self._get_plans: dict[tuple[int, ...], Any] = {}
         self._set_plans: dict[tuple[int, ...], Any] = {}
+        self._last_get: tuple[list[int] | None, Any] = (None, False)
+        self._last_set: tuple[list[int] | None, Any] = (None, False)
         # every component's state follows from its parameters' start values
         self._setup()
 
@@ -179,36 +209,51 @@ class ComponentSlave(Fmi2Slave):
     # check each variable's type and call a getter/setter closure per value). Anything not a
     # plain Real goes to the generic version, which raises pythonfmu's usual TypeError.
     def get_real(self, vrs: list[int]) -> list[float]:
-        # a host asks for the same few value-reference lists every step: each list is
-        # classified once (a plan), then answered with one dictionary lookup per value
-        key = tuple(vrs)
-        names = self._get_plans.get(key)
-        if names is None:
-            names = self._plan(self._get_plans, key, self._real_outputs)
-        if names is False:  # not all Real outputs: inputs/parameters too, or unknown ones
+        # A host asks for the same few value-reference lists every step: each list is
+        # classified once (a plan: an itemgetter over the output cache, or False for lists
+        # that are not all Real outputs). The list of the previous call is checked first;
+        # comparing two short lists is cheaper than hashing one.
+        if vrs == self._last_get[0]:
+            getter = self._last_get[1]
+        else:
+            key = tuple(vrs)
+            getter = self._get_plans.get(key)
+            if getter is None:
+                getter = self._plan(self._get_plans, key, self._real_outputs, _getter)
+            self._last_get = (list(vrs), getter)
+        if getter is False:  # inputs/parameters too, or unknown references
             return self._get_real_mixed(vrs)
         cache = self._output_cache
-        if cache is None:
-            cache = self._outputs_now()
-        return [cache[name] for name in names]
+        return getter(cache if cache is not None else self._outputs_now())
 
     def set_real(self, vrs: list[int], values: list[float]) -> None:
-        key = tuple(vrs)
-        names = self._set_plans.get(key)
-        if names is None:
-            names = self._plan(self._set_plans, key, self._real_settable)
-        if names is False or len(values) != len(names):
+        if vrs == self._last_set[0]:
+            setter = self._last_set[1]
+        else:
+            key = tuple(vrs)
+            setter = self._set_plans.get(key)
+            if setter is None:
+                setter = self._plan(self._set_plans, key, self._real_settable, _setter)
+            self._last_set = (list(vrs), setter)
+        if setter is False or len(values) != len(vrs):
             super().set_real(vrs, values)  # the generic path rejects or routes them
             return
-        self.__dict__.update(zip(names, values, strict=True))
+        setter(self, values)
         self._output_cache = None  # outputs may depend directly on these values
 
     def _plan(
-        self, plans: dict[tuple[int, ...], Any], key: tuple[int, ...], allowed: frozenset[int]
-    ) -> tuple[str, ...] | bool:
-        """The variable names for ``key`` if all are in ``allowed``, else False (memoized)."""
-        plan: tuple[str, ...] | bool = (
-            tuple(self._real_names[vr] for vr in key) if all(vr in allowed for vr in key) else False
+        self,
+        plans: dict[tuple[int, ...], Any],
+        key: tuple[int, ...],
+        allowed: frozenset[int],
+        make: Callable[[tuple[str, ...]], Any],
+    ) -> Any:
+        """``make(names)`` for the list ``key`` if all its references are in ``allowed``,
+        else False; memoized in ``plans``."""
+        plan = (
+            make(tuple(self._real_names[vr] for vr in key))
+            if key and all(vr in allowed for vr in key)
+            else False
         )
         if len(plans) < _MAX_PLANS:  # a host that varies its lists must not grow this forever
             plans[key] = plan
@@ -237,7 +282,8 @@ class ComponentSlave(Fmi2Slave):
         return self._output_cache
 
     def _output(self, name: str) -> float:
-        return self._outputs_now()[name]
+        cache = self._output_cache
+        return (cache if cache is not None else self._outputs_now())[name]
 
     # -- parameter checks shared by the components -------------------------------------------
     def _require_positive(self, *names: str) -> None:

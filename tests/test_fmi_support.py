@@ -79,3 +79,15 @@ def test_memo_of_value_reference_lists_is_bounded(plant):
     # lists seen after the memo is full are still answered correctly
     vrs = outputs[::-1]
     assert plant.get_real(vrs) == [plant._output(plant._real_names[vr]) for vr in vrs]
+
+
+def test_generated_setter_only_takes_plain_attribute_names():
+    class Holder:
+        pass
+
+    holder = Holder()
+    fmi_support._setter(("speed", "angle"))(holder, [1.5, -0.5])
+    assert (holder.speed, holder.angle) == (1.5, -0.5)
+    for bad in (("a-b",), ("x; import os",), ("__class__",)):
+        with pytest.raises(ValueError, match="not attribute names"):
+            fmi_support._setter(bad)
