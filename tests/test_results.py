@@ -103,6 +103,20 @@ def test_row_writer_writes_partial_then_renames(tmp_path):
     assert writer.rows_written == 3
 
 
+def test_row_writer_writes_long_blocks_exactly_across_its_slices(tmp_path):
+    rng = np.random.default_rng(7)
+    rows = np.column_stack([np.arange(2503) * 1e-3, rng.normal(size=(2503, 3))])
+    rows[17, 2] = np.nan
+    path = tmp_path / "out.csv"
+    writer = RowWriter(path, ["a", "b", "c"])
+    writer.write(rows[:5])
+    writer.write(rows[5:])  # one call longer than the writer's slice of rows
+    writer.close()
+    back = np.loadtxt(path, delimiter=",", skiprows=1)
+    np.testing.assert_array_equal(back, rows)  # shortest repr round-trips exactly
+    assert writer.rows_written == len(rows)
+
+
 def test_row_writer_discard_keeps_the_old_file(tmp_path):
     path = tmp_path / "out.csv"
     path.write_text("old")

@@ -172,6 +172,9 @@ def _header(names: Sequence[str]) -> str:
     return buf.getvalue()
 
 
+_WRITE_ROWS = 1000  # rows formatted at a time by RowWriter.write
+
+
 def _format_rows(rows: np.ndarray) -> str:
     # tolist() yields Python floats whose repr is the shortest exact form ('0.1', 'nan').
     return "".join(",".join(map(repr, row)) + "\n" for row in rows.tolist())
@@ -225,9 +228,11 @@ class RowWriter:
 
     def write(self, rows: np.ndarray) -> None:
         """Append rows (a 2-D float array, time first)."""
-        if len(rows):
-            self._fh.write(_format_rows(rows))
-            self.rows_written += len(rows)
+        # in slices: formatting goes through Python floats and strings, about 80 bytes per
+        # value, so a whole flush period of a fast run at once would cost tens of MB
+        for start in range(0, len(rows), _WRITE_ROWS):
+            self._fh.write(_format_rows(rows[start : start + _WRITE_ROWS]))
+        self.rows_written += len(rows)
 
     def flush(self) -> None:
         """Push written rows to the operating system (they survive a crash of this process)."""
