@@ -2,8 +2,12 @@
 
 The Fig. 4 scenario at 1 ms through the master (three pythonfmu FMUs) against the same
 component slave classes stepped in this process without FMI, with the same Gauss-Seidel
-order (plant, path every 10 steps, motor) and the same recording (every 10 ms). Medians of
-alternating repeats; the real-time factor is simulated time over wall time of the FMI run.
+order (plant, path every 10 steps, motor) and the same recording (every 10 ms). A third
+contender is the call floor: the master's own loading and initialization, then a minimal
+loop of one fmi2SetReal, fmi2DoStep and fmi2GetReal per due instance through the same cffi
+pointers, with no checks and no recording (the least any Python host pays for these FMUs).
+Medians of alternating repeats; the real-time factor is simulated time over wall time of
+the FMI run.
 
 Run by hand: ``python bench/bench_fmi_cost.py [--repeats 5]``.
 """
@@ -11,6 +15,8 @@ Run by hand: ``python bench/bench_fmi_cost.py [--repeats 5]``.
 from __future__ import annotations
 
 import argparse
+import os
+import types
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +34,38 @@ SCENARIO = ROOT / "scenarios" / "paper_fig4.toml"
 def with_fmi() -> None:
     scenario = load_scenario(SCENARIO)
     with scenario.cosimulation(rebuild=False) as sim:
+        sim.run()
+
+
+def _floor_loop(self, plan, slaves, state, recorder, writer) -> None:  # noqa: ARG001
+    """CoSimulation._loop replaced by the bare calls (uses the master's private fields)."""
+    by_name = {s.name: s for s in slaves}
+    due = []
+    for name in plan.order:
+        s = by_name[name]
+        sr, ds, gr = s.hot_fn
+        due.append(
+            (s.step_multiple, s.hot_component, sr, s.hot_in_vr, s.in_real_n, s.hot_in_buf,
+             s.in_real_copies, ds, s.step_size, gr, s.hot_conn_vr, s.conn_real_n, s.hot_out_buf)
+        )  # fmt: skip
+    values = slaves[0].state_c
+    t0, h = self.start_time, self.base_step
+    for n in range(plan.n_steps):
+        t = t0 + n * h
+        for m, c, sr, ivr, nin, ibuf, copies, ds, hh, gr, ovr, nout, obuf in due:
+            if n % m:
+                continue
+            for j, k in copies:
+                ibuf[j] = values[k]
+            sr(c, ivr, nin, ibuf)
+            ds(c, t, hh, 1)
+            gr(c, ovr, nout, obuf)
+
+
+def call_floor() -> None:
+    scenario = load_scenario(SCENARIO)
+    with scenario.cosimulation(rebuild=False) as sim:
+        sim._loop = types.MethodType(_floor_loop, sim)
         sim.run()
 
 
@@ -74,13 +112,14 @@ def without_fmi() -> np.ndarray:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=9)
     args = parser.parse_args()
     with_fmi()  # build check and warm-up
-    fmi, plain = [], []
+    fmi, plain, floor = [], [], []
     for _ in range(args.repeats):
         fmi.append(median_time(with_fmi, 1)[0])
         plain.append(median_time(without_fmi, 1)[0])
+        floor.append(median_time(call_floor, 1)[0])
     scenario = load_scenario(SCENARIO)
     simulated = scenario.stop_time - scenario.start_time
     data = {
@@ -88,16 +127,21 @@ def main() -> None:
         "repeats": args.repeats,
         "fmi_wall_s_median": float(np.median(fmi)),
         "plain_wall_s_median": float(np.median(plain)),
+        "floor_wall_s_median": float(np.median(floor)),
         "ratio": float(np.median(fmi) / np.median(plain)),
+        "floor_ratio": float(np.median(floor) / np.median(plain)),
         "real_time_factor": simulated / float(np.median(fmi)),
         "fmi_samples": fmi,
         "plain_samples": plain,
+        "floor_samples": floor,
     }
     print(
         f"FMI {data['fmi_wall_s_median']:.3f} s, plain {data['plain_wall_s_median']:.3f} s, "
-        f"ratio {data['ratio']:.3f}, real-time factor {data['real_time_factor']:.1f}"
+        f"ratio {data['ratio']:.3f}, real-time factor {data['real_time_factor']:.1f}; "
+        f"call floor {data['floor_wall_s_median']:.3f} s, ratio {data['floor_ratio']:.3f}"
     )
     print(write_json("fmi_cost", data))
+    os._exit(0)  # FMUs ran in this process: skip pythonfmu's exit-time teardown
 
 
 if __name__ == "__main__":
