@@ -293,6 +293,13 @@ class ComponentSlave(Fmi2Slave):
             if not value > 0.0:
                 raise ValueError(f"{self.modelName}: parameter {name} = {value!r}: must be > 0")
 
+    def _require_nonnegative(self, *names: str) -> None:
+        """Raise ValueError naming the first of these parameters that is not >= 0."""
+        for name in names:
+            value = getattr(self, name)
+            if not value >= 0.0:
+                raise ValueError(f"{self.modelName}: parameter {name} = {value!r}: must be >= 0")
+
     def _require_choice(self, name: str, choices: tuple[int, ...] = (0, 1)) -> None:
         """Raise ValueError unless the (integer) parameter is one of ``choices``."""
         value = getattr(self, name)

@@ -174,6 +174,7 @@ def test_declared_dependencies_are_exact():
     [
         ({"kv": 0.0}, "kv"),
         ({"b_drive": 0.0}, "b_drive"),
+        ({"a_steer": -1.0}, "a_steer = -1.0: must be >= 0"),
         ({"gain_mode": 1, "ki_steer": -1.0}, "ki_steer"),
         ({"gain_mode": 2}, "gain_mode"),
     ],

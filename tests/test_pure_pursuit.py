@@ -104,6 +104,10 @@ def test_state_replay_on_the_figure_eight():
 def test_bad_parameters_are_named():
     with pytest.raises(ValueError, match="lookahead_min"):
         make_slave(PurePursuit, {"lookahead_min": 0.0})
+    with pytest.raises(
+        ValueError, match="PurePursuit: parameter lookahead_time = -0.5: must be >= 0"
+    ):
+        make_slave(PurePursuit, {"lookahead_time": -0.5})
     with pytest.raises(ValueError, match="PurePursuit: parameter radius"):
         make_slave(PurePursuit, {"path_type": 1, "radius": -1.0})
 

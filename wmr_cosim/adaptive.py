@@ -355,7 +355,6 @@ class AdaptiveCoSimulation(CoSimulation):
             progress=self.progress,
             fmu_logging=self.fmu_logging,
         )
-        engine._md_cache = self._md_cache  # model descriptions are read once
         engine.grid = grid
         engine.settings = self.settings
         return engine

@@ -8,6 +8,7 @@ from typing import Any
 from ..fmi_support import ComponentSlave, Port
 from ..motor_control import model as mc
 from ..motor_control.slave import PORTS as MOTOR_PORTS
+from ..motor_control.slave import MotorControl
 from . import model
 
 # Nominal motors of TricyclePlant's default parameters (docs/model.md, section 3), at the
@@ -91,19 +92,11 @@ class PIMotorControl(ComponentSlave):
         self._require_choice("steer_mode")
         if self.gain_mode == 0:
             self._require_positive("b_drive", "b_steer")
-            for name in ("a_drive", "a_steer"):
-                if not getattr(self, name) >= 0.0:
-                    raise ValueError(
-                        f"PIMotorControl: parameter {name} = {getattr(self, name)!r}: must be >= 0"
-                    )
+            self._require_nonnegative("a_drive", "a_steer")
             self._gains_drive = model.PIGains.cancellation(self.kv, self.b_drive, self.a_drive)
             self._gains_steer = model.PIGains.cancellation(self.kv, self.b_steer, self.a_steer)
         elif self.gain_mode == 1:
-            for name in ("kp_drive", "ki_drive", "kp_steer", "ki_steer"):
-                if not getattr(self, name) >= 0.0:
-                    raise ValueError(
-                        f"PIMotorControl: parameter {name} = {getattr(self, name)!r}: must be >= 0"
-                    )
+            self._require_nonnegative("kp_drive", "ki_drive", "kp_steer", "ki_steer")
             self._gains_drive = model.PIGains(self.kp_drive, self.ki_drive)
             self._gains_steer = model.PIGains(self.kp_steer, self.ki_steer)
         else:
@@ -117,15 +110,8 @@ class PIMotorControl(ComponentSlave):
         self._omega_steer_model = 0.0
         self._alpha_model = 0.0
 
-    def _targets(self) -> tuple[float, float]:
-        drive = mc.drive_velocity_reference(self.v_ref, self.alpha, self.r, self.gear_drive)
-        if self.steer_mode == 1:
-            steer = self.omega_steer_ref
-        else:
-            steer = mc.steering_velocity_reference(
-                self.alpha_ref, self.alpha, self.kp, self.gear_steer
-            )
-        return drive, steer
+    # the same speed targets as eq. (7)'s loop (eqs. (8)-(10)) from the same ports
+    _targets = MotorControl._targets
 
     def _compute_outputs(self) -> dict[str, float]:
         drive_target, steer_target = self._targets()

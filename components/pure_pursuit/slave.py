@@ -43,14 +43,8 @@ class PurePursuit(tracking.PathFollower):
     )
 
     def _check_gains(self) -> None:
-        if not self.lookahead_min > 0.0:
-            raise ValueError(
-                f"PurePursuit: parameter lookahead_min = {self.lookahead_min!r}: must be > 0"
-            )
-        if not self.lookahead_time >= 0.0:
-            raise ValueError(
-                f"PurePursuit: parameter lookahead_time = {self.lookahead_time!r}: must be >= 0"
-            )
+        self._require_positive("lookahead_min")
+        self._require_nonnegative("lookahead_time")
 
     def _steering(self, rear: paths.PathPoint, e_y: float, e_theta: float) -> float:
         ahead = model.lookahead_distance(self.v, self.lookahead_min, self.lookahead_time)
