@@ -2,7 +2,7 @@
 
 import sys
 
-from wmr_cosim.build import main
+from wmr_cosim.cli import main
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(["build", *sys.argv[1:]]))

@@ -38,10 +38,20 @@ def default_scenario() -> Path:
 def _cmd_build(args: argparse.Namespace) -> int:
     from . import build
 
-    argv = list(args.names) + (["--force"] if args.force else [])
-    if args.dest:
-        argv += ["--dest", str(args.dest)]
-    return build.main(argv)
+    editions = None
+    if args.edition or args.fmi_version:
+        editions = [
+            key
+            for key in build.EDITIONS
+            if key[0] in (args.edition or build.EDITION_NAMES)
+            and key[1] in (args.fmi_version or build.FMI_VERSIONS)
+        ]
+    try:
+        build.build(args.names or None, args.dest, args.force, editions=editions)
+    except build.BuildError as err:
+        print(f"wmr-cosim build: error: {err}", file=sys.stderr)
+        return 1
+    return 0
 
 
 def _print(args: argparse.Namespace, text: str) -> None:
@@ -173,6 +183,18 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("names", nargs="*", help="components to build (default: all)")
     p.add_argument("--dest", type=Path, help="output folder (default: fmus/)")
     p.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    p.add_argument(
+        "--edition",
+        action="append",
+        choices=("python", "native"),
+        help="build only this edition (repeatable; default: all)",
+    )
+    p.add_argument(
+        "--fmi-version",
+        action="append",
+        choices=("2.0", "3.0"),
+        help="build only FMUs of this FMI version (repeatable; default: both)",
+    )
     p.set_defaults(func=_cmd_build)
 
     p = sub.add_parser("run", help="run a scenario (default: the paper's Fig. 4)")

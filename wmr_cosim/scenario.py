@@ -36,7 +36,17 @@ _SCENARIO_KEYS = {
     "record_interval": float,
     "adaptive": dict,  # [scenario.adaptive], checked by wmr_cosim.adaptive.parse_adaptive
 }
-_INSTANCE_KEYS = {"fmu": str, "step_multiple": int, "parameters": dict, "ports": dict}
+_INSTANCE_KEYS = {
+    "fmu": str,
+    "step_multiple": int,
+    "parameters": dict,
+    "ports": dict,
+    "edition": str,
+    "fmi_version": str,
+}
+# editions of our components ("python": pythonfmu / pythonfmu3, "native": C), FMI versions
+EDITIONS = ("python", "native")
+FMI_VERSIONS = ("2.0", "3.0")
 _TOP_KEYS = {"scenario", "instances", "connections", "sources", "record", "plots"}
 _RECORD_KEYS = {"variables": list}
 _PLOT_KINDS = ("trajectory", "cross_track", "steering", "velocity_loop", "speed")
@@ -53,6 +63,9 @@ class InstanceConfig:
     parameters: dict[str, float | int | bool | str] = field(default_factory=dict)
     # scenario name -> FMU variable name, for an FMU whose ports are named differently
     ports: dict[str, str] = field(default_factory=dict)
+    # which build of our component (see wmr_cosim.build.fmu_path); only for component names
+    edition: str = "python"
+    fmi_version: str = "2.0"
 
     @property
     def component(self) -> str | None:
@@ -154,13 +167,17 @@ class Scenario:
         """
         from . import build
 
-        ours = sorted({i.component for i in self.instances.values() if i.component})
+        ours = [i for i in self.instances.values() if i.component]
         if ours and rebuild:
-            build.build(ours, fmu_dir, log=log)
+            for edition in sorted({(i.edition, i.fmi_version) for i in ours}):
+                names = sorted({i.component for i in ours if (i.edition, i.fmi_version) == edition})
+                build.build(names, fmu_dir, log=log, editions=[edition])
         paths = {}
         for inst in self.instances.values():
             if inst.component:
-                paths[inst.name] = build.fmu_path(inst.component, fmu_dir)
+                paths[inst.name] = build.fmu_path(
+                    inst.component, fmu_dir, inst.edition, inst.fmi_version
+                )
             else:
                 p = Path(inst.fmu).expanduser()
                 if not p.is_absolute() and self.path is not None:
@@ -387,7 +404,22 @@ def parse_scenario(data: dict[str, Any], path: Path | None = None) -> Scenario:
                     f"{where}.parameters.{key}: expected a number, boolean or string"
                 )
         ports = _parse_ports(table.get("ports", {}), f"{where}.ports")
-        instances[name] = InstanceConfig(name, fmu, multiple, dict(params), ports)
+        edition = _check_type(table.get("edition", "python"), str, f"{where}.edition")
+        fmi_version = _check_type(table.get("fmi_version", "2.0"), str, f"{where}.fmi_version")
+        if edition not in EDITIONS:
+            raise ScenarioError(f"{where}.edition: {edition!r} is not one of {EDITIONS}")
+        if fmi_version not in FMI_VERSIONS:
+            raise ScenarioError(
+                f"{where}.fmi_version: {fmi_version!r} is not one of {FMI_VERSIONS}"
+            )
+        if fmu not in COMPONENT_NAMES and ("edition" in table or "fmi_version" in table):
+            raise ScenarioError(
+                f"{where}: 'edition' and 'fmi_version' choose a build of one of our components "
+                f"({', '.join(COMPONENT_NAMES)}); {fmu!r} is a path to an FMU file"
+            )
+        instances[name] = InstanceConfig(
+            name, fmu, multiple, dict(params), ports, edition, fmi_version
+        )
 
     # a table "instance.input" = "instance.output" (each input fed once by construction), or a
     # top-level list of "a.y -> b.u" strings / {from, to} tables
