@@ -3,7 +3,7 @@
 The Fig. 4 scenario (20 s) with every instance exchanging at the communication step (the
 path controller's step_multiple set to 1: that is what the adaptive master's default
 ``multirate = "synchronous"`` does, so both solve the same problem), against the monolithic
-reference (``wmr_cosim.monolithic``, DOP853 at rtol 1e-10).
+reference (``wmr_cosim.robot.monolithic``, DOP853 at rtol 1e-10).
 
 - error: the largest deviation from the reference over the recorded rows of the plant's
   motion outputs x, y, theta, alpha and v, each divided by 1 + max |reference| (the scale
@@ -45,8 +45,8 @@ from pathlib import Path
 import numpy as np
 from common import HERE, write_json
 
-from wmr_cosim.adaptive import AdaptiveSettings, step_statistics
-from wmr_cosim.monolithic import run_monolithic
+from wmr_cosim.engine.adaptive import AdaptiveSettings, step_statistics
+from wmr_cosim.robot.monolithic import run_monolithic
 from wmr_cosim.scenario import load_scenario
 
 ROOT = HERE.parent

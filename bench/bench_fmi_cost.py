@@ -37,7 +37,7 @@ def with_fmi() -> None:
         sim.run()
 
 
-def _floor_loop(self, plan, slaves, state, recorder, writer) -> None:  # noqa: ARG001
+def _floor_loop(self, plan, slaves, state, recorder, writer) -> None:
     """CoSimulation._loop replaced by the bare calls (uses the master's private fields)."""
     by_name = {s.name: s for s in slaves}
     due = []

@@ -24,8 +24,8 @@ import numpy as np
 from common import build_bench_fmu, median_time, write_json
 from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2True, fmi2ValueReference
 
-from wmr_cosim.master import Connection, CoSimulation, InstanceSpec
-from wmr_cosim.sources import Constant
+from wmr_cosim.engine.master import Connection, CoSimulation, InstanceSpec
+from wmr_cosim.engine.sources import Constant
 
 
 def ours(fmu: str, n_fmus: int, n_steps: int, h: float) -> None:

@@ -22,7 +22,7 @@ import numpy as np
 from common import median_time, write_json
 
 from wmr_cosim.scenario import load_scenario
-from wmr_cosim.ssp import export_ssp, load_ssp
+from wmr_cosim.scenario.ssp import export_ssp, load_ssp
 
 ROOT = Path(__file__).resolve().parent.parent
 H = 1e-3

@@ -58,7 +58,7 @@ def cli_case(tmp: Path, repeats: int) -> dict[int, list[float]]:
 
 
 def api_case(tmp: Path, repeats: int) -> dict[int, list[float]]:
-    from wmr_cosim.sweep import run_sweep
+    from wmr_cosim.studies.sweep import run_sweep
 
     sweep_file = tmp / "short.toml"
     sweep_file.write_text(SWEEP.format(base=BASE, stop_time=5.0))
@@ -85,7 +85,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for case, scenario, run in (
             ("cli", "paper_fig4 (20 s), wmr-cosim sweep", cli_case),
-            ("api", "paper_fig4 (5 s), wmr_cosim.sweep.run_sweep", api_case),
+            ("api", "paper_fig4 (5 s), wmr_cosim.studies.sweep.run_sweep", api_case),
         ):
             samples = run(Path(tmp), args.repeats)
             med = {w: float(np.median(v)) for w, v in samples.items()}

@@ -1,4 +1,4 @@
-"""FMI plumbing shared by the three component slaves (written once).
+"""FMI plumbing shared by the component slaves (written once).
 
 A component declares its ports as a table of :class:`Port` and implements three hooks:
 ``_compute_outputs`` (outputs from state and current inputs), ``_step`` (advance the
@@ -75,7 +75,7 @@ def _setter(names: tuple[str, ...]) -> Callable[[Any, list[float]], None]:
         raise ValueError(f"not attribute names: {names!r}")
     targets = "".join(f"self.{name}, " for name in names)
     namespace: dict[str, Any] = {}
-    exec(f"def set_values(self, values):\n    {targets}= values\n", namespace)  # noqa: S102
+    exec(f"def set_values(self, values):\n    {targets}= values\n", namespace)
     return namespace["set_values"]
 
 

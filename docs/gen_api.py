@@ -49,16 +49,21 @@ SECTIONS: list[tuple[str, str, list[str] | None]] = [
             "PLOT_KINDS",
         ],
     ),
-    ("Results: `wmr_cosim.results`", "wmr_cosim.results", ["Result"]),
+    ("Results: `wmr_cosim.engine.results`", "wmr_cosim.engine.results", ["Result"]),
     ("Scenarios: `wmr_cosim.scenario`", "wmr_cosim.scenario", ["Scenario", "InstanceConfig"]),
     (
-        "The master: `wmr_cosim.master`",
-        "wmr_cosim.master",
+        "The master: `wmr_cosim.engine.master`",
+        "wmr_cosim.engine.master",
         ["CoSimulation", "InstanceSpec", "Connection"],
     ),
     (
-        "Signal sources: `wmr_cosim.sources`",
-        "wmr_cosim.sources",
+        "The algorithm seam: `wmr_cosim.engine.algorithms`",
+        "wmr_cosim.engine.algorithms",
+        ["Algorithm", "RunContext", "FixedStep", "step_groups", "Housekeeping"],
+    ),
+    (
+        "Signal sources: `wmr_cosim.engine.sources`",
+        "wmr_cosim.engine.sources",
         ["Source", "Constant", "Step", "Ramp", "Sine", "Table", "source_from_dict"],
     ),
     (
@@ -72,6 +77,10 @@ SECTIONS: list[tuple[str, str, list[str] | None]] = [
             "FMUError",
             "NonFiniteValueError",
             "FMULoadError",
+            "SetupError",
+            "ResultsFileError",
+            "BuildError",
+            "IsolatedRunError",
         ],
     ),
     # every module of every component except its FMU slave (added by _component_sections)
@@ -113,7 +122,7 @@ _ROLE = re.compile(r":(?:func|class|meth|mod|data|attr|exc):`(~?)([\w.]+)`")
 class Item:
     """One documented object: its dotted name, the object, and its kind."""
 
-    qualname: str  # e.g. "wmr_cosim.results.Result.to_csv"
+    qualname: str  # e.g. "wmr_cosim.engine.results.Result.to_csv"
     obj: Any
     kind: str  # "function", "class", "method", "property", "data"
     owner: type | None = None  # the class of a method or property

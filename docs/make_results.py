@@ -1,6 +1,6 @@
 """Produce docs/results.md and docs/img/results_*.png: paths, controllers, the paper's claim.
 
-Runs every comparison of ``docs/results.md`` with :func:`wmr_cosim.compare.compare` (the
+Runs every comparison of ``docs/results.md`` with :func:`wmr_cosim.studies.compare.compare` (the
 machinery of ``wmr-cosim compare``) and writes the tables, the figures and the conclusions,
 which are worded from the numbers (thresholds below), so a change in the models shows up in
 the text. About three minutes on two cores::
@@ -32,7 +32,7 @@ SAME = 1.5
 
 
 def _variants(loopgain: bool = True) -> dict:
-    from wmr_cosim.compare import Variant
+    from wmr_cosim.studies.compare import Variant
 
     out = {"PI": Variant(swap=dict(PI))}
     if loopgain:
@@ -63,7 +63,7 @@ class Study:
         (out / "img").mkdir(parents=True, exist_ok=True)
 
     def run(self, key: str, scenario: str | Path, variants: dict, **kwargs):
-        from wmr_cosim.compare import compare
+        from wmr_cosim.studies.compare import compare
 
         started = time.perf_counter()
         table = compare(scenario, variants, out_dir=self.scratch / key, progress=False, **kwargs)
@@ -83,7 +83,7 @@ class Study:
 
 
 def study_paths(st: Study) -> str:
-    from wmr_cosim.compare import Variant
+    from wmr_cosim.studies.compare import Variant
 
     text = [
         "## 1. Paths and path controllers\n",
@@ -547,9 +547,9 @@ def main(argv: list[str] | None = None) -> int:
         "pursuit and Stanley (`components/pure_pursuit/`, `components/stanley/`), and "
         "tests the claim against a plain PI velocity loop tuned to the same bandwidth "
         "(`components/pi_motor_control/`). All runs: Gauss-Seidel, 1 ms motor-plant step, "
-        "path controllers at 10 ms, metrics of `wmr_cosim.metrics` and "
-        "`wmr_cosim.compare` (SI units, shown in mm where marked), cross-track errors of the "
-        "guide point R.\n"
+        "path controllers at 10 ms, metrics of `wmr_cosim.robot.metrics` and "
+        "`wmr_cosim.studies.compare` (SI units, shown in mm where marked), cross-track errors "
+        "of the guide point R.\n"
     )
     body = [header, paths_text, fig3_text, claim_text, eight_text, conclusions(fig3, claim, eight)]
     (args.out / "results.md").write_text("\n".join(body))

@@ -191,7 +191,7 @@ def bad_fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """The faulty test FMUs of tests/fmu_sources/bad_*.py: script stem -> .fmu path.
 
     Built in a child process like ``helper_fmus``. They hang or kill the process that runs
-    them, so tests run them only through ``wmr_cosim.isolate`` (a child process).
+    them, so tests run them only through ``wmr_cosim.engine.isolate`` (a child process).
     """
     import subprocess
     import sys

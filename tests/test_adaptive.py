@@ -1,4 +1,4 @@
-"""The adaptive master (wmr_cosim.adaptive): tolerance, step changes, rollback, refusals, discard.
+"""The adaptive master (wmr_cosim.engine.adaptive): tolerance, steps, rollback, refusals, discard.
 
 "Within its tolerance of the monolithic reference" is checked as: for each plant output that
 describes the motion (x, y, theta, alpha, v), the largest deviation from
@@ -24,19 +24,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wmr_cosim.adaptive import (
+from wmr_cosim.engine.adaptive import (
     AdaptiveCoSimulation,
     AdaptiveSettings,
-    parse_adaptive,
     plot_steps,
     step_statistics,
 )
+from wmr_cosim.engine.master import InstanceSpec
+from wmr_cosim.engine.results import Result
+from wmr_cosim.engine.sources import Constant
 from wmr_cosim.errors import FMUError, ScenarioError
-from wmr_cosim.master import InstanceSpec
-from wmr_cosim.monolithic import run_monolithic
-from wmr_cosim.results import Result
-from wmr_cosim.scenario import load_scenario, parse_scenario
-from wmr_cosim.sources import Constant
+from wmr_cosim.robot.monolithic import run_monolithic
+from wmr_cosim.scenario import load_scenario, parse_adaptive, parse_scenario
 
 REPO = Path(__file__).resolve().parent.parent
 SCENARIOS = REPO / "scenarios"

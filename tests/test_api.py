@@ -14,6 +14,8 @@ import pytest
 
 import wmr_cosim
 from wmr_cosim import api
+from wmr_cosim.engine.results import Result
+from wmr_cosim.engine.sources import Step, Table
 from wmr_cosim.errors import (
     ConnectionSpecError,
     FMULoadError,
@@ -21,8 +23,6 @@ from wmr_cosim.errors import (
     ScenarioError,
     WmrCosimError,
 )
-from wmr_cosim.results import Result
-from wmr_cosim.sources import Step, Table
 
 ROOT = Path(__file__).resolve().parent.parent
 FIG3 = ROOT / "scenarios" / "paper_fig3.toml"
@@ -51,7 +51,7 @@ def fig4_short():
 def test_package_exports_resolve_lazily():
     code = (
         "import sys, wmr_cosim\n"
-        "assert 'fmpy' not in sys.modules and 'wmr_cosim.master' not in sys.modules\n"
+        "assert 'fmpy' not in sys.modules and 'wmr_cosim.engine.master' not in sys.modules\n"
         "wmr_cosim.ScenarioError\n"
         "assert 'fmpy' not in sys.modules\n"
         "wmr_cosim.simulate\n"
@@ -292,9 +292,9 @@ def test_every_error_is_a_wmr_cosim_error():
 def test_load_dispatches_on_the_suffix(tmp_path, monkeypatch):
     assert wmr_cosim.load(FIG4).name == "paper_fig4"
     seen = []
-    fake = types.ModuleType("wmr_cosim.ssp")
+    fake = types.ModuleType("wmr_cosim.scenario.ssp")
     fake.load_ssp = lambda path: seen.append(path) or wmr_cosim.load(FIG3)
-    monkeypatch.setitem(sys.modules, "wmr_cosim.ssp", fake)
+    monkeypatch.setitem(sys.modules, "wmr_cosim.scenario.ssp", fake)
     assert wmr_cosim.load(tmp_path / "system.ssp").name == "paper_fig3"
     assert wmr_cosim.load(tmp_path / "system.SSD").name == "paper_fig3"
     assert seen == [tmp_path / "system.ssp", tmp_path / "system.SSD"]
@@ -324,3 +324,27 @@ def test_to_pandas_or_a_clear_error(fig4_short, monkeypatch):
 def test_csv_round_trip_is_exact(fig4_short, tmp_path):
     back = Result.from_csv(fig4_short.to_csv(tmp_path / "r.csv"))
     assert np.array_equal(back.data, fig4_short.data)
+
+
+def test_documented_module_paths_that_moved_still_import_the_same_objects():
+    """docs/api.md named wmr_cosim.master, .results and .sources before the engine layer."""
+    from wmr_cosim.engine import master, results, sources
+    from wmr_cosim.master import Connection, CoSimulation, InstanceSpec
+    from wmr_cosim.results import Result
+    from wmr_cosim.sources import Constant, Ramp, Sine, Source, Step, Table, source_from_dict
+
+    assert (CoSimulation, Connection, InstanceSpec) == (
+        master.CoSimulation,
+        master.Connection,
+        master.InstanceSpec,
+    )
+    assert Result is results.Result
+    assert (Constant, Ramp, Sine, Source, Step, Table, source_from_dict) == (
+        sources.Constant,
+        sources.Ramp,
+        sources.Sine,
+        sources.Source,
+        sources.Step,
+        sources.Table,
+        sources.source_from_dict,
+    )

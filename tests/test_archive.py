@@ -1,4 +1,4 @@
-"""Archives are untrusted input: wmr_cosim.archive refuses unsafe ones before writing anything.
+"""Archives are untrusted input: wmr_cosim.engine.archive refuses unsafe ones before writing.
 
 Each unsafe archive is made here with zipfile: entries that escape the extraction folder
 (``../``, absolute paths, drive letters, backslashes), symbolic links and other special files,
@@ -16,16 +16,16 @@ from pathlib import Path
 
 import pytest
 
-from wmr_cosim.archive import (
+from wmr_cosim.engine.archive import (
     ArchiveError,
     ArchiveLimits,
     UnsafeArchiveError,
     check_archive,
     safe_extract,
 )
+from wmr_cosim.engine.master import CoSimulation, InstanceSpec
+from wmr_cosim.engine.sources import Constant
 from wmr_cosim.errors import FMULoadError, WmrCosimError
-from wmr_cosim.master import CoSimulation, InstanceSpec
-from wmr_cosim.sources import Constant
 
 
 def make_zip(path: Path, entries: list[tuple[str | zipfile.ZipInfo, bytes]]) -> Path:

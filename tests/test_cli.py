@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wmr_cosim.results import Result
+from wmr_cosim.engine.results import Result
 
 ROOT = Path(__file__).resolve().parent.parent
 FIG3 = ROOT / "scenarios" / "paper_fig3.toml"

@@ -1,4 +1,4 @@
-"""``wmr-cosim compare`` and :mod:`wmr_cosim.compare`: variants, the table, the plots, errors."""
+"""``wmr-cosim compare`` and :mod:`wmr_cosim.studies.compare`: variants, table, plots, errors."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 
 from wmr_cosim.cli import main as cli_main
-from wmr_cosim.compare import COLUMNS, Variant, compare, parse_swap
 from wmr_cosim.errors import ScenarioError
-from wmr_cosim.metrics import METRICS
+from wmr_cosim.robot.metrics import METRICS
+from wmr_cosim.studies.compare import COLUMNS, Variant, compare, parse_swap
 
 REPO = Path(__file__).resolve().parent.parent
 FIG4 = REPO / "scenarios" / "paper_fig4.toml"
@@ -32,7 +32,7 @@ def test_cli_compare_writes_table_plots_and_results(tmp_path, built_fmus, capsys
     rows = read_table(out / "comparison.csv")
     assert [r["label"] for r in rows] == ["base", "PIMotorControl", "loopgain"]
     assert [r["status"] for r in rows] == ["ok"] * 3
-    # every metric of wmr_cosim.metrics is a column, plus the inner-loop ones
+    # every metric of wmr_cosim.robot.metrics is a column, plus the inner-loop ones
     for name in (*METRICS, "max_speed_error", "max_drive_model_error", "max_dev_eq12"):
         assert name in rows[0], name
         if name != "settling_time":  # not settled within 2 s: NaN

@@ -1,4 +1,4 @@
-"""The design tool (wmr_cosim.design): gains, linearization, sampled-data loop, step limit.
+"""The design tool (wmr_cosim.robot.design): gains, linearization, sampled-data loop, step limit.
 
 The linearization is checked against a closed-form motor polynomial and against the
 monolithic reference; the sampled-data model against co-simulation runs through the master,
@@ -20,9 +20,9 @@ import pytest
 from scipy.linalg import expm
 
 from wmr_components.tricycle_plant import model as plant_model
-from wmr_cosim import design
 from wmr_cosim.errors import FMUError
-from wmr_cosim.monolithic import run_monolithic
+from wmr_cosim.robot import design
+from wmr_cosim.robot.monolithic import run_monolithic
 from wmr_cosim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -106,7 +106,7 @@ def test_reference_poles_are_the_roots_of_the_reference_models():
 def test_matrix_exponential_agrees_with_scipy(fig5_setup):
     lin = design.linearize_components(fig5_setup)
     for h in (1e-6, 1e-3, 1e-2, 1.0):
-        phi, gamma = design._zoh(lin.plant_a, lin.plant_b, h)
+        phi, gamma = design.sampled._zoh(lin.plant_a, lin.plant_b, h)
         n, m = lin.plant_b.shape
         big = np.zeros((n + m, n + m))
         big[:n, :n], big[:n, n:] = lin.plant_a * h, lin.plant_b * h

@@ -151,14 +151,14 @@ def test_rendering_turns_sections_and_literals_into_markdown(gen_api):
             x = ``not converted``
 
         Args:
-            a: the first, see :class:`wmr_cosim.results.Result`.
+            a: the first, see :class:`wmr_cosim.engine.results.Result`.
 
         Returns:
             A number.
         """
     )
     text = gen_api._markdown(doc)
-    assert "`code`" in text and "`simulate`" in text and "`wmr_cosim.results.Result`" in text
+    assert "`code`" in text and "`simulate`" in text and "`wmr_cosim.engine.results.Result`" in text
     assert "```\nx = ``not converted``\n```" in text  # code blocks are left as written
     assert "**Parameters**\n\n- `a`: the first" in text
     assert "**Returns**\n\nA number." in text

@@ -1,4 +1,4 @@
-"""Direct feedthrough, algebraic loops and the Gauss-Seidel order (wmr_cosim.graph)."""
+"""Direct feedthrough, algebraic loops and the Gauss-Seidel order (wmr_cosim.engine.graph)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from types import SimpleNamespace
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from wmr_cosim.graph import execution_order, find_algebraic_loop, output_dependencies
+from wmr_cosim.engine.graph import execution_order, find_algebraic_loop, output_dependencies
 
 
 def var(name: str, causality: str) -> SimpleNamespace:
@@ -89,7 +89,7 @@ def test_instance_level_cycle_without_algebraic_loop_is_broken_with_a_warning(ca
     }
     edges = [("a", "y1", "b", "u1"), ("b", "y2", "a", "u2")]
     assert find_algebraic_loop(edges, ft) is None
-    with caplog.at_level(logging.WARNING, logger="wmr_cosim.graph"):
+    with caplog.at_level(logging.WARNING, logger="wmr_cosim.engine.graph"):
         assert execution_order(["a", "b"], edges, ft) == ["a", "b"]
     assert "b.y2 -> a.u2" in caplog.text
 

@@ -40,12 +40,12 @@ import fmpy
 import numpy as np
 import pytest
 
-from wmr_cosim import hostenv
+from wmr_cosim.build import hostenv
 from wmr_cosim.cli import main as cli_main
-from wmr_cosim.results import Result
+from wmr_cosim.engine.results import Result
+from wmr_cosim.engine.sources import Constant
 from wmr_cosim.scenario import InstanceConfig, Scenario, load_scenario
-from wmr_cosim.sources import Constant
-from wmr_cosim.ssp import export_ssp, load_ssp
+from wmr_cosim.scenario.ssp import export_ssp, load_ssp
 
 REPO = Path(__file__).resolve().parent.parent
 FIG4 = REPO / "scenarios" / "paper_fig4.toml"

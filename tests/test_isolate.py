@@ -1,4 +1,4 @@
-"""Isolated runs (wmr_cosim.isolate, ``wmr-cosim run --isolate --timeout S``).
+"""Isolated runs (wmr_cosim.engine.isolate, ``wmr-cosim run --isolate --timeout S``).
 
 The faulty FMUs of tests/fmu_sources (``bad_fmus`` fixture) take their process down: BadCrash
 with ``os._exit(3)``, a segmentation fault or ``abort()``, BadHang with an endless loop in
@@ -19,11 +19,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from wmr_cosim.engine.isolate import IsolatedRunError, run_isolated
+from wmr_cosim.engine.master import Connection, CoSimulation, InstanceSpec
+from wmr_cosim.engine.results import Result
+from wmr_cosim.engine.sources import Constant
 from wmr_cosim.errors import FMUError, WmrCosimError
-from wmr_cosim.isolate import IsolatedRunError, run_isolated
-from wmr_cosim.master import Connection, CoSimulation, InstanceSpec
-from wmr_cosim.results import Result
-from wmr_cosim.sources import Constant
 
 ROOT = Path(__file__).resolve().parent.parent
 

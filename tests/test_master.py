@@ -22,6 +22,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from wmr_cosim.engine.master import Connection, CoSimulation, InstanceSpec
+from wmr_cosim.engine.results import Result
+from wmr_cosim.engine.sources import Constant, Step
 from wmr_cosim.errors import (
     AlgebraicLoopError,
     ConnectionSpecError,
@@ -31,9 +34,6 @@ from wmr_cosim.errors import (
     ScenarioError,
     WmrCosimError,
 )
-from wmr_cosim.master import Connection, CoSimulation, InstanceSpec
-from wmr_cosim.results import Result
-from wmr_cosim.sources import Constant, Step
 
 
 @pytest.fixture()
@@ -613,11 +613,11 @@ def test_output_csv_matches_the_result_exactly(fmus, tmp_path, private_tmp):
 
 
 def test_rows_reach_the_partial_file_while_running(fmus, tmp_path, monkeypatch):
-    import wmr_cosim.master as master
+    import wmr_cosim.engine.algorithms as algorithms
 
     # Flush at every step instead of every second, then look at the file from inside the run.
-    monkeypatch.setattr(master, "_FLUSH_PERIOD", 0.0)
-    monkeypatch.setattr(master, "_PROGRESS_PERIOD", 0.0)
+    monkeypatch.setattr(algorithms, "FLUSH_PERIOD", 0.0)
+    monkeypatch.setattr(algorithms, "PROGRESS_PERIOD", 0.0)
     csv_path = tmp_path / "live.csv"
     seen: dict[float, list[str]] = {}
 
@@ -725,10 +725,10 @@ def test_schedule_over_the_common_period_steps_each_instance_on_its_own_grid(fmu
 
 
 def test_schedule_fallback_for_long_common_periods_gives_the_same_run(fmus, monkeypatch):
-    import wmr_cosim.master as master
+    import wmr_cosim.engine.algorithms as algorithms
 
     scheduled = _two_rate_system(fmus).run()
-    monkeypatch.setattr(master, "_MAX_SCHEDULE", 5)  # below the common period of 12
+    monkeypatch.setattr(algorithms, "_MAX_SCHEDULE", 5)  # below the common period of 12
     on_the_fly = _two_rate_system(fmus).run()
     for name in scheduled.variables:
         np.testing.assert_array_equal(on_the_fly[name], scheduled[name], err_msg=name)
@@ -736,7 +736,7 @@ def test_schedule_fallback_for_long_common_periods_gives_the_same_run(fmus, monk
 
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 def test_cffi_and_ctypes_calls_give_bit_identical_runs(fmus, monkeypatch, algorithm):
-    import wmr_cosim.master as master
+    import wmr_cosim.engine.instance as instance
 
     def system() -> CoSimulation:
         return CoSimulation(
@@ -747,9 +747,9 @@ def test_cffi_and_ctypes_calls_give_bit_identical_runs(fmus, monkeypatch, algori
             algorithm=algorithm,
         )
 
-    assert master._ffi() is not None  # cffi is a dependency: the fast path is the tested one
+    assert instance._ffi() is not None  # cffi is a dependency: the fast path is the tested one
     fast = system().run()
-    monkeypatch.setattr(master, "_ffi", lambda: None)
+    monkeypatch.setattr(instance, "_ffi", lambda: None)
     slow = system().run()
     assert fast.variables == slow.variables
     for name in fast.variables:

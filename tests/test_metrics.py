@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from wmr_cosim.metrics import METRICS, path_metrics, settling_time
-from wmr_cosim.results import Result
+from wmr_cosim.engine.results import Result
+from wmr_cosim.robot.metrics import METRICS, path_metrics, settling_time
 
 
 def synthetic(T=10.0, n=20001, A=0.05):

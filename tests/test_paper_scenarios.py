@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wmr_cosim.monolithic import run_monolithic
+from wmr_cosim.robot.monolithic import run_monolithic
 from wmr_cosim.scenario import load_scenario
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"

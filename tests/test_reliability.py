@@ -30,11 +30,11 @@ import numpy as np
 import pytest
 
 from wmr_cosim import cli
+from wmr_cosim.engine.master import Connection, CoSimulation, InstanceSpec
+from wmr_cosim.engine.results import Result
+from wmr_cosim.engine.sources import Constant, Sine
 from wmr_cosim.errors import FMUError, FMULoadError, NonFiniteValueError, ScenarioError
-from wmr_cosim.master import Connection, CoSimulation, InstanceSpec
-from wmr_cosim.results import Result
 from wmr_cosim.scenario import load_scenario
-from wmr_cosim.sources import Constant, Sine
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = ROOT / "scenarios"
@@ -183,8 +183,8 @@ import fmpy
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy.logging import addLoggerProxy
-from wmr_cosim.archive import safe_extract
-from wmr_cosim.master import guard_pythonfmu_module
+from wmr_cosim.engine.archive import safe_extract
+from wmr_cosim.engine.master import guard_pythonfmu_module
 
 messages = []
 LOGGER = fmi2CallbackLoggerTYPE(

@@ -1,4 +1,4 @@
-"""Results, their CSV form and the incremental writer (wmr_cosim.results)."""
+"""Results, their CSV form and the incremental writer (wmr_cosim.engine.results)."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from wmr_cosim.errors import ScenarioError, WmrCosimError
-from wmr_cosim.results import Recorder, Result, RowWriter, partial_path
+from wmr_cosim.engine.results import Recorder, Result, RowWriter, partial_path
+from wmr_cosim.errors import ResultsFileError, WmrCosimError
 
 
 def make(n: int = 3) -> Result:
@@ -67,12 +67,12 @@ def test_result_access():
 def test_from_csv_errors(tmp_path):
     bad = tmp_path / "bad.csv"
     bad.write_text("t,a\n0,1\n")
-    with pytest.raises(ScenarioError, match="must start with 'time'"):
+    with pytest.raises(ResultsFileError, match="must start with 'time'"):
         Result.from_csv(bad)
     bad.write_text("time,a\n0,1,2\n")
-    with pytest.raises(ScenarioError, match="line 2: 3 values for 2 columns"):
+    with pytest.raises(ResultsFileError, match="line 2: 3 values for 2 columns"):
         Result.from_csv(bad)
-    with pytest.raises(ScenarioError, match="cannot read"):
+    with pytest.raises(ResultsFileError, match="cannot read"):
         Result.from_csv(tmp_path / "missing.csv")
 
 

@@ -1,4 +1,4 @@
-"""Signal sources (wmr_cosim.sources)."""
+"""Signal sources (wmr_cosim.engine.sources)."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from wmr_cosim.engine.sources import Constant, Ramp, Sine, Step, Table, source_from_dict
 from wmr_cosim.errors import ScenarioError
-from wmr_cosim.sources import Constant, Ramp, Sine, Step, Table, source_from_dict
 
 
 def test_constant_and_step():

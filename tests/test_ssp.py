@@ -1,4 +1,4 @@
-"""SSP 1.0 export and import (wmr_cosim.ssp) and `wmr-cosim run FILE.ssp`.
+"""SSP 1.0 export and import (wmr_cosim.scenario.ssp) and `wmr-cosim run FILE.ssp`.
 
 - the exported SystemStructure.ssd (and .ssv files) validate against the SSP 1.0 schemas that
   fmpy ships, and carry components, connectors with units, connections, parameter values and
@@ -22,11 +22,11 @@ import pytest
 from lxml import etree
 
 from wmr_cosim.cli import main as cli_main
+from wmr_cosim.engine.results import Result
+from wmr_cosim.engine.sources import Step
 from wmr_cosim.errors import ScenarioError
-from wmr_cosim.results import Result
 from wmr_cosim.scenario import load_scenario
-from wmr_cosim.sources import Step
-from wmr_cosim.ssp import NS, export_ssp, load_ssp, schema_errors, validate_ssd
+from wmr_cosim.scenario.ssp import NS, export_ssp, load_ssp, schema_errors, validate_ssd
 
 REPO = Path(__file__).resolve().parent.parent
 FIG3 = REPO / "scenarios" / "paper_fig3.toml"

@@ -204,7 +204,7 @@ def test_bad_ports_tables_name_the_file_and_field(tmp_path):
 
 
 def test_swapped_scenario_exports_to_ssp_with_the_fmu_names(tmp_path, swap_fmus, built_fmus):
-    from wmr_cosim.ssp import export_ssp, load_ssp
+    from wmr_cosim.scenario.ssp import export_ssp, load_ssp
 
     data = fig4_data(
         {

@@ -1,4 +1,4 @@
-"""Parameter sweeps (wmr_cosim.sweep): the file format, the plan, local runs, failures, resume.
+"""Parameter sweeps (wmr_cosim.studies.sweep): file format, plan, local runs, failures, resume.
 
 The runs are short (1 s of simulated time or a tiny test FMU) so that the module stays within
 a few tens of seconds. FMUs that crash or hang are only ever loaded by the sweep's worker
@@ -20,11 +20,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wmr_cosim.compare import COLUMNS
+from wmr_cosim.engine.results import Result
 from wmr_cosim.errors import ScenarioError
-from wmr_cosim.metrics import METRICS, path_metrics
-from wmr_cosim.results import Result
-from wmr_cosim.sweep import load_sweep, plan_runs, run_sweep
+from wmr_cosim.robot.metrics import METRICS, path_metrics
+from wmr_cosim.studies.compare import COLUMNS
+from wmr_cosim.studies.sweep import load_sweep, plan_runs, run_sweep
 
 ROOT = Path(__file__).resolve().parent.parent
 FIG4 = ROOT / "scenarios" / "paper_fig4.toml"

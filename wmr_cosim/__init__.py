@@ -1,4 +1,4 @@
-"""wmr-cosim: FMI 2.0 co-simulation of a tricycle mobile robot and a generic fmpy-based master.
+"""wmr-cosim: FMI co-simulation of a tricycle mobile robot and a generic fmpy-based master.
 
 The Python API (``docs/api.md``)::
 
@@ -16,11 +16,12 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
+from wmr_cosim.version import __version__
 
 __all__ = [
     "PLOT_KINDS",
     "AlgebraicLoopError",
+    "BuildError",
     "CoSimulation",
     "Connection",
     "ConnectionSpecError",
@@ -28,10 +29,13 @@ __all__ = [
     "FMULoadError",
     "InstanceConfig",
     "InstanceSpec",
+    "IsolatedRunError",
     "NonFiniteValueError",
+    "ResultsFileError",
     "Result",
     "Scenario",
     "ScenarioError",
+    "SetupError",
     "SimulationResult",
     "WmrCosimError",
     "__version__",
@@ -60,12 +64,12 @@ _EXPORTS = {
         "wmr_cosim.api",
     ),
     "PLOT_KINDS": "wmr_cosim.api",
-    "Result": "wmr_cosim.results",
+    "Result": "wmr_cosim.engine.results",
     "Scenario": "wmr_cosim.scenario",
     "InstanceConfig": "wmr_cosim.scenario",
-    "CoSimulation": "wmr_cosim.master",
-    "InstanceSpec": "wmr_cosim.master",
-    "Connection": "wmr_cosim.master",
+    "CoSimulation": "wmr_cosim.engine.master",
+    "InstanceSpec": "wmr_cosim.engine.master",
+    "Connection": "wmr_cosim.engine.master",
     **dict.fromkeys(
         (
             "WmrCosimError",
@@ -75,6 +79,10 @@ _EXPORTS = {
             "FMUError",
             "FMULoadError",
             "NonFiniteValueError",
+            "BuildError",
+            "IsolatedRunError",
+            "ResultsFileError",
+            "SetupError",
         ),
         "wmr_cosim.errors",
     ),
@@ -91,17 +99,21 @@ if TYPE_CHECKING:
         simulate,
         summary,
     )
+    from wmr_cosim.engine.master import Connection, CoSimulation, InstanceSpec
+    from wmr_cosim.engine.results import Result
     from wmr_cosim.errors import (
         AlgebraicLoopError,
+        BuildError,
         ConnectionSpecError,
         FMUError,
         FMULoadError,
+        IsolatedRunError,
         NonFiniteValueError,
+        ResultsFileError,
         ScenarioError,
+        SetupError,
         WmrCosimError,
     )
-    from wmr_cosim.master import Connection, CoSimulation, InstanceSpec
-    from wmr_cosim.results import Result
     from wmr_cosim.scenario import InstanceConfig, Scenario
 
 

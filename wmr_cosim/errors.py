@@ -8,18 +8,19 @@ each message has to say on its own what went wrong and where.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
-
-if TYPE_CHECKING:
-    from wmr_cosim.results import Result
+from typing import Any
 
 __all__ = [
     "AlgebraicLoopError",
+    "BuildError",
     "ConnectionSpecError",
     "FMUError",
     "FMULoadError",
+    "IsolatedRunError",
     "NonFiniteValueError",
+    "ResultsFileError",
     "ScenarioError",
+    "SetupError",
     "WmrCosimError",
 ]
 
@@ -31,7 +32,8 @@ class WmrCosimError(Exception):
     error happened before anything was computed).
     """
 
-    result: Result | None = None
+    # a wmr_cosim.engine.results.Result (typed Any: this module is below the engine)
+    result: Any = None
 
     def append_detail(self, text: str) -> None:
         """Add a sentence to the message (``str(err)``), e.g. where partial results went.
@@ -60,6 +62,41 @@ class ScenarioError(WmrCosimError):
         if field is not None:
             prefix += f"{field}: "
         super().__init__(prefix + message)
+
+
+class SetupError(ScenarioError):
+    """An invalid argument of the engine (times, algorithm, instance settings), by keyword.
+
+    Raised by :class:`~wmr_cosim.engine.CoSimulation` for what a caller passed in code; the
+    scenario layer reports the same mistakes in a file as :class:`ScenarioError` with the file
+    name. A subclass of ScenarioError, so one ``except`` catches both.
+    """
+
+
+class ResultsFileError(WmrCosimError):
+    """A results file (CSV) that cannot be read: the message names the file and the line.
+
+    Args:
+        message: what is wrong.
+        file: the results file (``err.file``), put first in the message.
+    """
+
+    def __init__(self, message: str, *, file: str | Path):
+        self.file = Path(file)
+        super().__init__(f"{file}: {message}")
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (_rebuild_results_error, (self.args[0], self.file))
+
+
+def _rebuild_results_error(message: str, file: Path) -> ResultsFileError:
+    err = ResultsFileError("", file=file)
+    err.args = (message,)
+    return err
+
+
+class BuildError(WmrCosimError):
+    """A component FMU could not be built (unknown component or edition, a failing builder)."""
 
 
 class ConnectionSpecError(WmrCosimError):
@@ -155,3 +192,34 @@ def _rebuild_load_error(message: str, path: Path) -> FMULoadError:
     err = FMULoadError("", path=path)
     err.args = (message,)
     return err
+
+
+class IsolatedRunError(WmrCosimError):
+    """The child process running the co-simulation crashed, exited or timed out.
+
+    ``returncode`` is the child's exit status (negative: killed by that signal),
+    ``timed_out`` whether the caller stopped it, ``stack`` the innermost Python frames it was
+    in (may be empty), ``result`` the rows saved before (or None), ``csv`` where they are.
+
+    Args:
+        message: what happened, with the rows kept and where.
+        returncode: the child's exit status (``err.returncode``).
+        timed_out: whether the caller stopped the child (``err.timed_out``).
+        stack: the innermost Python frames the child was in (``err.stack``).
+        csv: the file with the rows saved before the failure (``err.csv``).
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        returncode: int | None = None,
+        timed_out: bool = False,
+        stack: list[str] | None = None,
+        csv: Path | None = None,
+    ):
+        self.returncode = returncode
+        self.timed_out = timed_out
+        self.stack = list(stack or [])
+        self.csv = csv
+        super().__init__(message)

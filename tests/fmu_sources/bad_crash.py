@@ -5,7 +5,7 @@ mode 1: a segmentation fault (reads address 0 with ctypes.string_at);
 mode 2: ``os.abort()`` (SIGABRT).
 Output y = end time of the last step. Each step first sleeps step_sleep seconds of wall time,
 so that a test can see rows flushed before the crash. Only ever run through
-wmr_cosim.isolate (a child process).
+wmr_cosim.engine.isolate (a child process).
 """
 
 import ctypes

@@ -3,7 +3,7 @@
 An endless loop in Python code called from fmi2DoStep: the host cannot interrupt it (SIGINT
 does not stop a pythonfmu FMU), only kill it. Output y = end time of the last step. Each step
 first sleeps step_sleep seconds of wall time, so that a test can see rows flushed before the
-hang. Only ever run through wmr_cosim.isolate (a child process).
+hang. Only ever run through wmr_cosim.engine.isolate (a child process).
 """
 
 import time

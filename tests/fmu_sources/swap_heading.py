@@ -9,7 +9,7 @@ With the defaults and v = 0.167 m/s, l = 0.16 m the small-angle loop is
 y'' + (k_theta v / l) y' + (k_theta k_y v^2 / l) y = 0: damping ratio 0.88, settles in ~10 s.
 alpha_ref has direct feedthrough from y and theta; ModelStructure says so, and the units are
 declared (pythonfmu cannot, so to_xml adds them). The class is defined in this script (see
-the pythonfmu refcount note in wmr_cosim.master.guard_pythonfmu_module).
+the pythonfmu refcount note in wmr_cosim.engine.master.guard_pythonfmu_module).
 """
 
 from xml.etree.ElementTree import Element, SubElement

@@ -18,18 +18,18 @@ import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
-from wmr_cosim.build import (
+from wmr_cosim.build.catalog import (
     BUILD_INFO,
     COMPONENTS,
     COMPONENTS_DIR,
     SHARED_PACKAGES,
-    BuildError,
     BuildReport,
     fmu_path,
     is_stale,
     source_hash,
 )
 from wmr_cosim.build.model_description import finish_model_description
+from wmr_cosim.errors import BuildError
 
 
 def build_all(

@@ -1,647 +1,41 @@
-"""SSP 1.0 (System Structure and Parameterization): export a scenario, import any SSP system.
-
-Export (:func:`export_ssp`, ``wmr-cosim export-ssp SCENARIO -o FILE.ssp``) writes an SSP
-archive::
-
-    SystemStructure.ssd     components, connectors with types and units, connections,
-                            parameter bindings (inline parameter sets, or .ssv files),
-                            unit definitions, the default experiment
-    resources/NAME.fmu      the FMUs of the scenario (ours are built first if stale)
-    resources/INSTANCE.ssv  parameter values, with ``parameter_files=True``
-
-The ``.ssd`` validates against the SSP 1.0 schema (fmpy ships it; every export is checked).
-What SSP 1.0 cannot say is kept in annotations:
-
-- ``com.opensimulationplatform``: the base step (``osp:FixedStepAlgorithm baseStepSize``) and
-  each multi-rate instance's step (``osp:StepSizeHint``), which libcosim reads;
-- ``org.wmr-cosim.scenario``: the algorithm, step multiples, recording, plots and signal
-  sources of the scenario, so that an export re-imports to the same scenario. Constant sources
-  are also written as start values of their inputs, which every importer applies; other
-  sources exist only in this annotation (other tools keep such an input at its start value).
-
-Connectors are written for every output and parameter and for the inputs that are connected
-(fmpy's ``simulate_ssp`` sets every input connector each step, to 0 when nothing feeds it, so
-an unconnected input must not be a connector there).
-
-Import (:func:`load_ssp`; ``wmr-cosim run FILE.ssp``) reads any SSP 1.0 system of
-co-simulation FMUs into a :class:`~wmr_cosim.scenario.Scenario`: nested systems are
-flattened (instance ``sub_comp`` for component ``comp`` in system ``sub``, connections traced
-through the system connectors), parameter bindings are applied at component and system level
-(inline, ``.ssv``, ``prefix``, parameter mappings with linear transformations, unit
-conversion of parameter values, higher levels taking precedence as the standard says), the
-default experiment gives start and stop time. The base step comes from our annotation, else
-from the OSP annotation, else from the smallest FMU default step size. Not supported (a
-:class:`~wmr_cosim.errors.ScenarioError` says so): signal dictionaries, components that are
-SSDs or SSPs, model-exchange implementations, connections that transform values or convert
-units.
-
-An SSP archive is untrusted input: an archive with an entry that would be written outside the
-extraction folder (absolute path, ``..``, a drive letter, a symbolic link) is rejected whole;
-XML entities are not expanded and nothing is fetched over the network; only the FMUs the
-system references are extracted.
-"""
+"""SSP import, part 2: reading a system (any SSP 1.0 of co-simulation FMUs) into a Scenario."""
 
 from __future__ import annotations
 
-import argparse
-import atexit
-import datetime
 import json
-import logging
 import math
-import os
-import posixpath
 import re
 import shutil
-import stat
 import tempfile
-import urllib.parse
-import zipfile
-from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field, fields
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from lxml import etree
 
-from .errors import FMULoadError, ScenarioError, WmrCosimError
-from .scenario import Scenario, load_scenario, parse_override, parse_scenario
-
-__all__ = [
-    "SSD_NAME",
-    "add_subcommand",
-    "export_ssp",
-    "load_ssp",
-    "schema_errors",
-    "validate_ssd",
-]
-
-log = logging.getLogger(__name__)
-
-NS = {
-    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
-    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
-    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
-    "ssm": "http://ssp-standard.org/SSP1/SystemStructureParameterMapping",
-    "ssb": "http://ssp-standard.org/SSP1/SystemStructureSignalDictionary",
-}
-OSP_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
-WMR_NS = "urn:wmr-cosim:ssp-annotation:1"
-OSP_ANNOTATION = "com.opensimulationplatform"
-WMR_ANNOTATION = "org.wmr-cosim.scenario"
-
-SSD_NAME = "SystemStructure.ssd"
-FMU_TYPE = "application/x-fmu-sharedlibrary"
-PARAMETER_SET_TYPE = "application/x-ssp-parameter-set"
-PARAMETER_MAPPING_TYPE = "application/x-ssp-parameter-mapping"
-# an archive that unpacks to more than this is refused (a zip bomb, or not an SSP of FMUs)
-MAX_UNPACKED_BYTES = 4 * 1024**3
-_GRID_TOL = 1e-9
-_BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
-_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary")
-
-
-def _q(prefix: str, tag: str) -> str:
-    return f"{{{NS[prefix]}}}{tag}"
-
-
-# --------------------------------------------------------------------------------------------
-# Schema validation
-
-
-def _schema_dir() -> Path:
-    import fmpy
-
-    return Path(fmpy.__file__).resolve().parent / "ssp" / "schema"
-
-
-_SCHEMAS: dict[str, etree.XMLSchema] = {}
-
-
-def _schema(name: str) -> etree.XMLSchema:
-    if name not in _SCHEMAS:
-        path = _schema_dir() / name
-        _SCHEMAS[name] = etree.XMLSchema(etree.parse(str(path)))
-    return _SCHEMAS[name]
-
-
-def schema_errors(root: etree._Element) -> list[str]:
-    """SSP 1.0 schema violations of a parsed SSD, SSV or SSM document (empty: valid).
-
-    Parameter sets and mappings embedded in an SSD are validated against their own schemas
-    too: the SSD schema admits them without checking (``processContents="lax"``).
-    """
-    kind = etree.QName(root).localname
-    schema_file = {
-        "SystemStructureDescription": "SystemStructureDescription.xsd",
-        "ParameterSet": "SystemStructureParameterValues.xsd",
-        "ParameterMapping": "SystemStructureParameterMapping.xsd",
-    }.get(kind)
-    if schema_file is None or etree.QName(root).namespace not in NS.values():
-        return [f"root element {root.tag} is not an SSP 1.0 SSD, SSV or SSM document"]
-    schema = _schema(schema_file)
-    errors = []
-    if not schema.validate(root):
-        errors += [f"line {e.line}: {e.message}" for e in schema.error_log]
-    if kind == "SystemStructureDescription":
-        for path in (
-            "//ssd:ParameterValues/ssv:ParameterSet",
-            "//ssd:ParameterMapping/ssm:ParameterMapping",
-        ):
-            for inline in root.xpath(path, namespaces=NS):
-                errors += schema_errors(etree.fromstring(etree.tostring(inline)))
-    return errors
-
-
-def validate_ssd(source: str | Path | bytes) -> list[str]:
-    """Schema errors of the SSD in an ``.ssp`` archive, in an ``.ssd`` file, or given as bytes."""
-    if isinstance(source, bytes):
-        data = source
-    else:
-        path = Path(source)
-        if path.suffix.lower() == ".ssp":
-            with zipfile.ZipFile(path) as zf:
-                data = zf.read(SSD_NAME)
-        else:
-            data = path.read_bytes()
-    return schema_errors(_parse_xml(data, "SystemStructure.ssd"))
-
-
-def _parse_xml(data: bytes, what: str, file: Path | None = None) -> etree._Element:
-    # untrusted input: no entity expansion, no DTD or network access
-    parser = etree.XMLParser(
-        resolve_entities=False, no_network=True, load_dtd=False, huge_tree=False
-    )
-    try:
-        return etree.fromstring(data, parser)
-    except etree.XMLSyntaxError as err:
-        raise ScenarioError(f"{what} is not well-formed XML: {err}", file=file) from None
-
-
-# --------------------------------------------------------------------------------------------
-# Export
-
-
-def _float_text(value: float) -> str:
-    return repr(float(value))
-
-
-def _unit_of(mv: Any) -> str | None:
-    if mv.unit:
-        return mv.unit
-    if mv.declaredType is not None and mv.declaredType.unit:
-        return mv.declaredType.unit
-    return None
-
-
-def _connector_type(parent: etree._Element, mv: Any) -> None:
-    """The ssc type element of a connector (none for Enumeration/Binary: left to the FMU)."""
-    if mv.type == "Real":
-        attrib = {"unit": _unit_of(mv)} if _unit_of(mv) else {}
-        etree.SubElement(parent, _q("ssc", "Real"), attrib)
-    elif mv.type in ("Integer", "Boolean", "String"):
-        etree.SubElement(parent, _q("ssc", mv.type))
-
-
-def _parameter_value(parent: etree._Element, mv: Any, value: Any, where: str) -> None:
-    if mv.type == "Real":
-        attrib = {"value": _float_text(value)}
-        if _unit_of(mv):
-            attrib["unit"] = _unit_of(mv)
-        etree.SubElement(parent, _q("ssv", "Real"), attrib)
-    elif mv.type in ("Integer", "Enumeration"):
-        etree.SubElement(parent, _q("ssv", "Integer"), {"value": str(int(value))})
-    elif mv.type == "Boolean":
-        etree.SubElement(parent, _q("ssv", "Boolean"), {"value": "true" if value else "false"})
-    elif mv.type == "String":
-        etree.SubElement(parent, _q("ssv", "String"), {"value": str(value)})
-    else:
-        raise ScenarioError(f"cannot write a {mv.type} value to SSP", field=where)
-
-
-def _unit_element(parent: etree._Element, name: str, base: Any) -> None:
-    unit = etree.SubElement(parent, _q("ssc", "Unit"), {"name": name})
-    attrib = {}
-    if base is not None:
-        for key in _BASE_UNITS:
-            if getattr(base, key, 0):
-                attrib[key] = str(int(getattr(base, key)))
-        if getattr(base, "factor", 1.0) != 1.0:
-            attrib["factor"] = _float_text(base.factor)
-        if getattr(base, "offset", 0.0) != 0.0:
-            attrib["offset"] = _float_text(base.offset)
-    etree.SubElement(unit, _q("ssc", "BaseUnit"), attrib)
-
-
-def _parameter_set(name: str, entries: list[tuple[Any, Any]], units: dict[str, Any], where: str):
-    pset = etree.Element(
-        _q("ssv", "ParameterSet"),
-        {"version": "1.0", "name": name},
-        nsmap={"ssv": NS["ssv"], "ssc": NS["ssc"]},
-    )
-    params = etree.SubElement(pset, _q("ssv", "Parameters"))
-    used_units = []
-    for mv, value in entries:
-        p = etree.SubElement(params, _q("ssv", "Parameter"), {"name": mv.name})
-        _parameter_value(p, mv, value, f"{where}.{mv.name}")
-        if mv.type == "Real" and _unit_of(mv) and _unit_of(mv) not in used_units:
-            used_units.append(_unit_of(mv))
-    if used_units:
-        unit_defs = etree.SubElement(pset, _q("ssv", "Units"))
-        for u in sorted(used_units):
-            _unit_element(unit_defs, u, units.get(u))
-    return pset
-
-
-def _source_to_dict(source: Any) -> dict[str, Any] | None:
-    """A wmr_cosim.sources source as its scenario-file table, or None if it is not one."""
-    type_name = getattr(source, "type_name", "")
-    if not type_name:
-        return None
-    out: dict[str, Any] = {"type": type_name}
-    for f in fields(source):
-        if not f.init:
-            continue
-        value = getattr(source, f.name)
-        if value is None:
-            continue
-        out[f.name] = list(value) if isinstance(value, tuple) else value
-    return out
-
-
-def _resource_names(paths: Iterable[Path]) -> dict[Path, str]:
-    """One ``resources/NAME.fmu`` entry per distinct FMU file, names made unique."""
-    names: dict[Path, str] = {}
-    taken: set[str] = set()
-    for path in paths:
-        key = path.resolve()
-        if key in names:
-            continue
-        stem = re.sub(r"[^A-Za-z0-9_.-]", "_", path.stem) or "fmu"
-        candidate, k = f"{stem}.fmu", 2
-        while candidate.lower() in taken:
-            candidate, k = f"{stem}_{k}.fmu", k + 1
-        taken.add(candidate.lower())
-        names[key] = f"resources/{candidate}"
-    return names
-
-
-def export_ssp(
-    scenario: Scenario,
-    path: str | Path,
-    *,
-    parameter_files: bool = False,
-    fmu_dir: Path | None = None,
-    rebuild: bool = True,
-) -> Path:
-    """Write ``scenario`` as an SSP 1.0 archive at ``path`` and return the path.
-
-    The scenario is checked by the master first (FMUs, parameters, connections, units), so
-    only a runnable system is exported. ``parameter_files=True`` writes each instance's
-    parameter values to ``resources/INSTANCE.ssv`` instead of inline parameter sets.
-    Variables renamed through a ``ports`` table are written with the FMU's own names.
-    """
-    import fmpy
-
-    from . import __version__ as version
-
-    path = Path(path)
-    sim = scenario.cosimulation(fmu_dir=fmu_dir, rebuild=rebuild)
-    sim.check()  # raises a WmrCosimError for anything the master would refuse
-    mds = {spec.name: fmpy.read_model_description(str(spec.fmu), validate=False)
-           for spec in sim.instances}  # fmt: skip
-    variables = {name: {v.name: v for v in md.modelVariables} for name, md in mds.items()}
-    resources = _resource_names(spec.fmu for spec in sim.instances)
-    units: dict[str, Any] = {}
-    for md in mds.values():
-        for unit in md.unitDefinitions:
-            units.setdefault(unit.name, unit.baseUnit)
-
-    connected_inputs = {c.target for c in sim.connections}
-    start_values: dict[str, dict[str, Any]] = {
-        spec.name: dict(spec.parameters) for spec in sim.instances
-    }
-    sources_annotation = []
-    for target, source in sim.sources.items():
-        table = _source_to_dict(source)
-        inst, _, var = target.partition(".")
-        if table is None:
-            raise ScenarioError(
-                f"source {source!r} is not one of the scenario source types; it cannot be "
-                "written to an SSP file",
-                field=f"sources.{target}",
-            )
-        if table["type"] == "constant":
-            start_values[inst].setdefault(var, table["value"])
-        else:
-            log.warning(
-                "%s: the %s source is kept in the wmr-cosim annotation only; other importers "
-                "leave this input at its start value",
-                target,
-                table["type"],
-            )
-        sources_annotation.append((target, table))
-
-    # all prefixes on the root: libcosim's parser sees an xmlns attribute on an annotation
-    # element as a child ("Unknown algorithm: <xmlattr>") and matches the prefixes literally
-    nsmap = {"ssd": NS["ssd"], "ssc": NS["ssc"], "ssv": NS["ssv"], "osp": OSP_NS, "wmr": WMR_NS}
-    now = datetime.datetime.now(datetime.UTC).replace(microsecond=0).isoformat()
-    root = etree.Element(
-        _q("ssd", "SystemStructureDescription"),
-        {
-            "version": "1.0",
-            "name": scenario.name,
-            "generationTool": f"wmr-cosim {version}",
-            "generationDateAndTime": now.replace("+00:00", "Z"),
-        },
-        nsmap=nsmap,
-    )
-    system = etree.SubElement(root, _q("ssd", "System"), {"name": scenario.name})
-    if scenario.description:
-        system.set("description", scenario.description)
-    elements = etree.SubElement(system, _q("ssd", "Elements"))
-    used_units: set[str] = set()
-    extra_files: dict[str, bytes] = {}
-    for spec in sim.instances:
-        md = mds[spec.name]
-        comp = etree.SubElement(
-            elements,
-            _q("ssd", "Component"),
-            {
-                "name": spec.name,
-                "type": FMU_TYPE,
-                "source": resources[spec.fmu.resolve()],
-                "implementation": "CoSimulation",
-            },
-        )
-        connectors = etree.SubElement(comp, _q("ssd", "Connectors"))
-        for mv in md.modelVariables:
-            kind = mv.causality
-            if kind not in ("input", "output", "parameter", "calculatedParameter"):
-                continue
-            if kind == "input" and f"{spec.name}.{mv.name}" not in connected_inputs:
-                continue
-            conn = etree.SubElement(
-                connectors, _q("ssd", "Connector"), {"name": mv.name, "kind": kind}
-            )
-            _connector_type(conn, mv)
-            if mv.type == "Real" and _unit_of(mv):
-                used_units.add(_unit_of(mv))
-        entries = [
-            (variables[spec.name][name], value) for name, value in start_values[spec.name].items()
-        ]
-        if entries:
-            where = f"instances.{spec.name}.parameters"
-            pset = _parameter_set(spec.name, entries, units, where)
-            bindings = etree.SubElement(comp, _q("ssd", "ParameterBindings"))
-            if parameter_files:
-                name = f"resources/{spec.name}.ssv"
-                extra_files[name] = etree.tostring(
-                    pset, xml_declaration=True, encoding="UTF-8", pretty_print=True
-                )
-                etree.SubElement(
-                    bindings,
-                    _q("ssd", "ParameterBinding"),
-                    {"type": PARAMETER_SET_TYPE, "source": name},
-                )
-            else:
-                binding = etree.SubElement(
-                    bindings, _q("ssd", "ParameterBinding"), {"type": PARAMETER_SET_TYPE}
-                )
-                etree.SubElement(binding, _q("ssd", "ParameterValues")).append(pset)
-        if spec.step_multiple != 1:
-            annotations = etree.SubElement(comp, _q("ssd", "Annotations"))
-            ann = etree.SubElement(annotations, _q("ssc", "Annotation"), {"type": OSP_ANNOTATION})
-            etree.SubElement(
-                ann,
-                f"{{{OSP_NS}}}StepSizeHint",
-                {"value": _float_text(spec.step_multiple * sim.base_step)},
-            )
-    if sim.connections:
-        connections = etree.SubElement(system, _q("ssd", "Connections"))
-        for c in sim.connections:
-            src_inst, _, src_var = c.source.partition(".")
-            dst_inst, _, dst_var = c.target.partition(".")
-            etree.SubElement(
-                connections,
-                _q("ssd", "Connection"),
-                {
-                    "startElement": src_inst,
-                    "startConnector": src_var,
-                    "endElement": dst_inst,
-                    "endConnector": dst_var,
-                },
-            )
-    if used_units:
-        unit_defs = etree.SubElement(root, _q("ssd", "Units"))
-        for u in sorted(used_units):
-            _unit_element(unit_defs, u, units.get(u))
-
-    experiment = etree.SubElement(
-        root,
-        _q("ssd", "DefaultExperiment"),
-        {"startTime": _float_text(sim.start_time), "stopTime": _float_text(sim.stop_time)},
-    )
-    ann = etree.SubElement(
-        etree.SubElement(experiment, _q("ssd", "Annotations")),
-        _q("ssc", "Annotation"),
-        {"type": OSP_ANNOTATION},
-    )
-    algorithm = etree.SubElement(ann, f"{{{OSP_NS}}}Algorithm")
-    etree.SubElement(
-        algorithm, f"{{{OSP_NS}}}FixedStepAlgorithm", {"baseStepSize": _float_text(sim.base_step)}
-    )
-
-    ann = etree.SubElement(
-        etree.SubElement(root, _q("ssd", "Annotations")),
-        _q("ssc", "Annotation"),
-        {"type": WMR_ANNOTATION},
-    )
-    wmr = etree.SubElement(
-        ann,
-        f"{{{WMR_NS}}}Scenario",
-        {
-            "name": scenario.name,
-            "description": scenario.description,
-            "algorithm": sim.algorithm,
-            "baseStep": _float_text(sim.base_step),
-        },
-    )
-    if sim.record_interval is not None:
-        wmr.set("recordInterval", _float_text(sim.record_interval))
-    for spec in sim.instances:
-        attrib = {"name": spec.name, "stepMultiple": str(spec.step_multiple)}
-        component = scenario.instances[spec.name].component
-        if component:
-            attrib["component"] = component
-        etree.SubElement(wmr, f"{{{WMR_NS}}}Instance", attrib)
-    for name in sim.record or []:
-        etree.SubElement(wmr, f"{{{WMR_NS}}}Record", {"variable": name})
-    for kind in scenario.plots:
-        etree.SubElement(wmr, f"{{{WMR_NS}}}Plot", {"kind": kind})
-    for target, table in sources_annotation:
-        src = etree.SubElement(wmr, f"{{{WMR_NS}}}Source", {"target": target})
-        src.text = json.dumps(table)
-
-    errors = schema_errors(root)
-    for name, data in extra_files.items():
-        errors += [f"{name}: {e}" for e in schema_errors(etree.fromstring(data))]
-    if errors:  # a bug here, not a user error
-        raise RuntimeError("the exported SSD does not validate:\n" + "\n".join(errors))
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_name(path.name + ".partial")
-    try:
-        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
-            zf.writestr(
-                SSD_NAME,
-                etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True),
-            )
-            for fmu, name in resources.items():
-                zf.write(fmu, name)
-            for name, data in extra_files.items():
-                zf.writestr(name, data)
-        os.replace(partial, path)
-    finally:
-        partial.unlink(missing_ok=True)
-    return path
-
-
-# --------------------------------------------------------------------------------------------
-# Import: archive safety
-
-
-def _unsafe_reason(name: str, info: zipfile.ZipInfo | None = None) -> str | None:
-    """Why a member name could escape the extraction folder (None: safe)."""
-    if not name or "\x00" in name:
-        return "empty name or NUL byte"
-    normalized = name.replace("\\", "/")
-    if normalized.startswith("/"):
-        return "absolute path"
-    first = normalized.split("/", 1)[0]
-    if re.fullmatch(r"[A-Za-z]:.*", first):
-        return "drive letter"
-    if any(part == ".." for part in normalized.split("/")):
-        return "'..' in the path"
-    if info is not None and stat.S_ISLNK(info.external_attr >> 16):
-        return "symbolic link"
-    return None
-
-
-class _Package:
-    """Where the SSD and the files it references come from: an archive or a folder."""
-
-    def __init__(self, path: Path):
-        self.path = path
-        self.zip: zipfile.ZipFile | None = None
-        if path.suffix.lower() == ".ssd":
-            self.root = path.parent
-            self.ssd_name = path.name
-            return
-        try:
-            self.zip = zipfile.ZipFile(path)
-        except (OSError, zipfile.BadZipFile) as err:
-            raise ScenarioError(f"cannot open the SSP archive: {err}", file=path) from None
-        total = 0
-        for info in self.zip.infolist():
-            reason = _unsafe_reason(info.filename, info)
-            if reason:
-                raise ScenarioError(
-                    f"unsafe archive entry {info.filename!r} ({reason}): it would be written "
-                    "outside the extraction folder; the archive is refused",
-                    file=path,
-                )
-            total += info.file_size
-        if total > MAX_UNPACKED_BYTES:
-            raise ScenarioError(
-                f"the archive unpacks to {total} bytes, more than the limit of "
-                f"{MAX_UNPACKED_BYTES}",
-                file=path,
-            )
-        self.members = {
-            posixpath.normpath(info.filename.replace("\\", "/")): info
-            for info in self.zip.infolist()
-        }
-        self.ssd_name = SSD_NAME
-
-    def close(self) -> None:
-        if self.zip is not None:
-            self.zip.close()
-
-    def resolve(self, uri: str, where: str) -> str:
-        """A relative URI of the SSD as a normalized member path (checked)."""
-        parsed = urllib.parse.urlsplit(uri)
-        if parsed.scheme or parsed.netloc:
-            raise ScenarioError(
-                f"{uri!r}: only relative references inside the SSP are supported",
-                file=self.path,
-                field=where,
-            )
-        if parsed.fragment or not parsed.path:
-            raise ScenarioError(
-                f"{uri!r}: references to SSD fragments are not supported",
-                file=self.path,
-                field=where,
-            )
-        name = urllib.parse.unquote(parsed.path)
-        reason = _unsafe_reason(name)
-        normalized = posixpath.normpath(name.replace("\\", "/"))
-        if reason or normalized.startswith("../") or normalized == "..":
-            raise ScenarioError(
-                f"{uri!r} points outside the SSP ({reason or 'escapes the folder'})",
-                file=self.path,
-                field=where,
-            )
-        if not self.exists(normalized):
-            raise ScenarioError(f"{uri!r}: no such file in the SSP", file=self.path, field=where)
-        return normalized
-
-    def exists(self, name: str) -> bool:
-        if self.zip is not None:
-            return name in self.members
-        return (self.root / name).is_file()
-
-    def read(self, name: str) -> bytes:
-        if self.zip is not None:
-            return self.zip.read(self.members[name])
-        return (self.root / name).read_bytes()
-
-    def extract(self, name: str, dest: Path) -> Path:
-        """The file ``name`` as a path on disk (copied out of an archive into ``dest``)."""
-        if self.zip is None:
-            return (self.root / name).resolve()
-        target = (dest / name).resolve()
-        if not target.is_relative_to(dest.resolve()):  # already excluded; belt and braces
-            raise ScenarioError(f"unsafe archive entry {name!r}", file=self.path)
-        if not target.exists():
-            info = self.members[name]
-            target.parent.mkdir(parents=True, exist_ok=True)
-            written = 0
-            with self.zip.open(info) as src, open(target, "wb") as out:
-                # never more than the size the archive declares (checked against the limit)
-                while chunk := src.read(1 << 20):
-                    written += len(chunk)
-                    if written > info.file_size:
-                        out.close()
-                        target.unlink()
-                        raise ScenarioError(
-                            f"archive entry {name!r} is larger than it declares", file=self.path
-                        )
-                    out.write(chunk)
-        return target
-
-
-_EXTRACTED: list[Path] = []
-
-
-@atexit.register
-def _remove_extracted() -> None:
-    while _EXTRACTED:
-        shutil.rmtree(_EXTRACTED.pop(), ignore_errors=True)
-
-
-# --------------------------------------------------------------------------------------------
-# Import: reading the system
+from wmr_cosim.engine.plan import grid_count
+from wmr_cosim.errors import FMULoadError, ScenarioError
+from wmr_cosim.scenario.model import Scenario
+from wmr_cosim.scenario.ssp.archive import EXTRACTED_FOLDERS, Package
+from wmr_cosim.scenario.ssp.export import unit_of
+from wmr_cosim.scenario.ssp.schema import (
+    BASE_UNITS,
+    FMU_TYPE,
+    NS,
+    OSP_ANNOTATION,
+    OSP_NS,
+    PARAMETER_MAPPING_TYPE,
+    PARAMETER_SET_TYPE,
+    SSD_NAME,
+    TYPES,
+    WMR_ANNOTATION,
+    WMR_NS,
+    log,
+    parse_xml,
+    schema_errors,
+)
+from wmr_cosim.scenario.toml import parse_scenario
 
 
 @dataclass
@@ -681,7 +75,7 @@ class _Loader:
         self.path = path
         self.dest = dest
         self.validate = validate
-        self.package = _Package(path)
+        self.package = Package(path)
         self.instances: dict[str, _Component] = {}
         self.ssd_units: dict[str, tuple] = {}
         # (instance, variable) -> (priority, value)
@@ -701,7 +95,7 @@ class _Loader:
             name = self.package.ssd_name
             if not self.package.exists(name):
                 raise self.error(f"no {SSD_NAME} in the SSP")
-            root = _parse_xml(self.package.read(name), name, self.path)
+            root = parse_xml(self.package.read(name), name, self.path)
             if etree.QName(root).namespace != NS["ssd"] or etree.QName(root).localname != (
                 "SystemStructureDescription"
             ):
@@ -813,7 +207,7 @@ class _Loader:
                 f"{mv.causality!r}",
                 here,
             )
-        typed = [e for e in c if isinstance(e.tag, str) and etree.QName(e).localname in _TYPES]
+        typed = [e for e in c if isinstance(e.tag, str) and etree.QName(e).localname in TYPES]
         if typed:
             declared = etree.QName(typed[0]).localname
             fmu_type = mv.type
@@ -823,7 +217,7 @@ class _Loader:
                     here,
                 )
             unit = typed[0].get("unit")
-            fmu_unit = _unit_of(mv)
+            fmu_unit = unit_of(mv)
             if unit and fmu_unit and unit != fmu_unit and not self._same_unit(unit, fmu_unit, comp):
                 raise self.error(
                     f"connector unit {unit!r} differs from the FMU variable's unit {fmu_unit!r}; "
@@ -841,7 +235,7 @@ class _Loader:
         for u in element.findall("ssc:Unit", NS):
             base = u.find("ssc:BaseUnit", NS)
             attrib = {} if base is None else base.attrib
-            exps = tuple(int(attrib.get(k, 0)) for k in _BASE_UNITS)
+            exps = tuple(int(attrib.get(k, 0)) for k in BASE_UNITS)
             units[u.get("name")] = (
                 exps,
                 float(attrib.get("factor", 1.0)),
@@ -855,10 +249,10 @@ class _Loader:
         for u in md.unitDefinitions:
             b = u.baseUnit
             if b is None:
-                units[u.name] = ((0,) * len(_BASE_UNITS), 1.0, 0.0)
+                units[u.name] = ((0,) * len(BASE_UNITS), 1.0, 0.0)
             else:
                 units[u.name] = (
-                    tuple(int(getattr(b, k)) for k in _BASE_UNITS),
+                    tuple(int(getattr(b, k)) for k in BASE_UNITS),
                     float(b.factor),
                     float(b.offset),
                 )
@@ -869,7 +263,7 @@ class _Loader:
         return a in defs and b in defs and defs[a] == defs[b]
 
     def _convert(self, value: _Value, mv: Any, comp: _Component, where: str) -> float:
-        fmu_unit = _unit_of(mv)
+        fmu_unit = unit_of(mv)
         if not value.unit or not fmu_unit or value.unit == fmu_unit:
             return float(value.value)
         defs = {**self._fmu_units(comp.md), **self.ssd_units, **value.units}
@@ -900,7 +294,7 @@ class _Loader:
             prefix = b.get("prefix", "")
             if b.get("source"):
                 name = self.package.resolve(b.get("source"), f"{here}.source")
-                pset = _parse_xml(self.package.read(name), name, self.path)
+                pset = parse_xml(self.package.read(name), name, self.path)
                 if self.validate:
                     errors = schema_errors(pset)
                     if errors:
@@ -940,7 +334,7 @@ class _Loader:
             raise self.error(f"parameter mapping type {element.get('type')!r}", where)
         if element.get("source"):
             name = self.package.resolve(element.get("source"), f"{where}/ParameterMapping")
-            mapping = _parse_xml(self.package.read(name), name, self.path)
+            mapping = parse_xml(self.package.read(name), name, self.path)
             if self.validate:
                 errors = schema_errors(mapping)
                 if errors:
@@ -973,7 +367,7 @@ class _Loader:
             if not isinstance(child.tag, str):
                 continue
             kind = etree.QName(child).localname
-            if kind not in _TYPES:
+            if kind not in TYPES:
                 continue
             text = child.get("value")
             if kind == "Real":
@@ -1260,9 +654,8 @@ class _Loader:
         for comp in self.instances.values():
             multiple = multiples.get(comp.instance)
             if multiple is None and comp.step_hint:
-                ratio = comp.step_hint / base_step
-                multiple = round(ratio)
-                if multiple < 1 or abs(ratio - multiple) > _GRID_TOL * max(1.0, ratio):
+                multiple = grid_count(comp.step_hint, base_step)
+                if multiple is None:
                     raise self.error(
                         f"step size hint {comp.step_hint} s is not an integer multiple of the "
                         f"base step {base_step} s",
@@ -1336,7 +729,7 @@ def load_ssp(
         raise ScenarioError("no such SSP file", file=path)
     if extract_dir is None:
         dest = Path(tempfile.mkdtemp(prefix="wmr_ssp_"))
-        _EXTRACTED.append(dest)
+        EXTRACTED_FOLDERS.append(dest)
     else:
         dest = Path(extract_dir)
         dest.mkdir(parents=True, exist_ok=True)
@@ -1345,54 +738,6 @@ def load_ssp(
     except BaseException:
         if extract_dir is None:
             shutil.rmtree(dest, ignore_errors=True)
-            _EXTRACTED.remove(dest)
+            EXTRACTED_FOLDERS.remove(dest)
         raise
     return scenario
-
-
-# --------------------------------------------------------------------------------------------
-# Command line
-
-
-def _cmd_export(args: argparse.Namespace) -> int:
-    from .cli import default_scenario
-
-    scenario = load_scenario(args.scenario or default_scenario())
-    scenario = scenario.with_overrides(dict(parse_override(s) for s in args.set))
-    out = Path(args.output or f"{scenario.name}.ssp")
-    if out.suffix.lower() != ".ssp":
-        raise WmrCosimError(f"{out}: the output file must end in .ssp")
-    export_ssp(scenario, out, parameter_files=args.ssv)
-    print(
-        f"{out}: SSP 1.0 with {len(scenario.instances)} components "
-        f"({', '.join(f'{i.name}: {Path(i.fmu).name}' for i in scenario.instances.values())}), "
-        f"{len(scenario.connections)} connections, "
-        f"parameters {'in .ssv files' if args.ssv else 'inline'}"
-    )
-    return 0
-
-
-def add_subcommand(subparsers: Any) -> None:
-    """Register ``wmr-cosim export-ssp`` (``wmr-cosim run FILE.ssp`` imports)."""
-    p = subparsers.add_parser(
-        "export-ssp",
-        help="write a scenario as an SSP 1.0 archive (SystemStructure.ssd + FMUs)",
-        description="Write a scenario as an SSP 1.0 archive: SystemStructure.ssd (components, "
-        "connectors with units, connections, parameter values, default experiment) and the "
-        "FMUs under resources/. `wmr-cosim run FILE.ssp` runs it again.",
-    )
-    p.add_argument("scenario", nargs="?", type=Path, help="scenario TOML file (default: Fig. 4)")
-    p.add_argument("-o", "--output", type=Path, help="the .ssp file (default: NAME.ssp)")
-    p.add_argument(
-        "--ssv",
-        action="store_true",
-        help="parameter values in resources/INSTANCE.ssv files instead of inline",
-    )
-    p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="INSTANCE.VARIABLE=VALUE",
-        help="override a parameter or start value before exporting (repeatable)",
-    )
-    p.set_defaults(func=_cmd_export)

@@ -27,11 +27,10 @@ from wmr_components.path_controller import model as path_model
 from wmr_components.path_controller.slave import PORTS as PATH_PORTS
 from wmr_components.tricycle_plant import model as plant_model
 from wmr_components.tricycle_plant.slave import PORTS as PLANT_PORTS
-
-from .errors import ScenarioError
-from .results import Result
-from .roles import paper_roles, port_defaults
-from .scenario import Scenario
+from wmr_cosim.engine.results import Result
+from wmr_cosim.errors import ScenarioError
+from wmr_cosim.robot.roles import paper_roles, port_defaults
+from wmr_cosim.scenario import Scenario
 
 
 def _roles(scenario: Scenario) -> dict[str, str]:

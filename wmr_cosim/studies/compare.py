@@ -6,7 +6,7 @@ e.g. ``path=PurePursuit``, ``motor=PIMotorControl``, or a path to any ``.fmu`` w
 ports), then writes to ``OUT`` (default ``results/compare_<scenario>``):
 
 - ``comparison.csv`` and ``comparison.md``: one row per variant, the metrics of
-  :data:`COLUMNS` (SI units: those of :mod:`wmr_cosim.metrics` and a few of the inner loops);
+  :data:`COLUMNS` (SI units: those of :mod:`wmr_cosim.robot.metrics` and a few of the inner loops);
 - ``compare_cross_track.png``, ``compare_trajectory.png``, ``compare_steering.png``,
   ``compare_speed.png``: the variants overlaid;
 - ``<label>/results.csv``: every variant's recorded results.
@@ -24,7 +24,7 @@ A value a variant sets itself must exist.
 
 The Python entry points, reusable by other tools (the sweep)::
 
-    from wmr_cosim.compare import Variant, compare
+    from wmr_cosim.studies.compare import Variant, compare
 
     table = compare(
         "scenarios/circle.toml",
@@ -41,11 +41,9 @@ The Python entry points, reusable by other tools (the sweep)::
 
 from __future__ import annotations
 
-import argparse
 import csv
 import math
 import re
-import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -53,10 +51,11 @@ from typing import Any
 
 import numpy as np
 
-from .errors import FMUError, ScenarioError
-from .metrics import METRICS, path_metrics
-from .results import Result
-from .scenario import COMPONENT_NAMES, Scenario
+from wmr_cosim.engine.results import Result
+from wmr_cosim.errors import FMUError, ScenarioError
+from wmr_cosim.robot.metrics import METRICS, path_metrics
+from wmr_cosim.robot.roles import PAPER_NAMES, Roles
+from wmr_cosim.scenario import COMPONENT_NAMES, Scenario
 
 __all__ = [
     "COLUMNS",
@@ -65,7 +64,6 @@ __all__ = [
     "Roles",
     "Variant",
     "VariantRun",
-    "add_subcommand",
     "compare",
     "parse_swap",
     "prepare",
@@ -75,7 +73,7 @@ __all__ = [
 
 ParamValue = float | int | bool | str
 
-#: Metrics of the inner loops and of eq. (12), beyond :data:`wmr_cosim.metrics.METRICS`:
+#: Metrics of the inner loops and of eq. (12), beyond :data:`wmr_cosim.robot.metrics.METRICS`:
 #: name -> (unit, description).
 EXTRA_METRICS: dict[str, tuple[str, str]] = {
     "max_speed_error": ("m/s", "largest |v - v_ref|: plant speed vs the path controller's command"),
@@ -102,15 +100,6 @@ EXTRA_METRICS: dict[str, tuple[str, str]] = {
 
 #: Every metric column of a comparison, in table order: name -> (unit, description).
 COLUMNS: dict[str, tuple[str, str]] = {**METRICS, **EXTRA_METRICS}
-
-
-@dataclass(frozen=True)
-class Roles:
-    """Instance names of the path controller, the motor control and the plant."""
-
-    path: str = "path"
-    motor: str = "motor"
-    plant: str = "plant"
 
 
 @dataclass
@@ -265,7 +254,7 @@ def parse_swap(text: str, instances: Sequence[str] | None = None) -> tuple[str, 
         ScenarioError: a malformed value, an unknown instance, or an FMU that is neither a
             component name nor an existing ``.fmu`` file (the message says which).
     """
-    from .scenario import parse_override
+    from wmr_cosim.scenario import parse_override
 
     where = f"--swap {text!r}"
     label, colon, body = text.partition(":")
@@ -316,10 +305,10 @@ def _variables_of(fmu: str, scenario: Scenario, fmu_dir: Path | None) -> set[str
     """Names of the variables of an FMU (a component, built if stale, or a file)."""
     import fmpy
 
-    from . import build
+    from wmr_cosim import build
 
     if fmu in COMPONENT_NAMES:
-        build.build([fmu], fmu_dir, log=None)
+        build.build([fmu], fmu_dir, log=None, editions=[build.PRIMARY_EDITION])
         path = build.fmu_path(fmu, fmu_dir)
     else:
         path = Path(fmu).expanduser()
@@ -354,7 +343,7 @@ def prepare(
     Raises:
         ScenarioError: an unknown instance or a bad value.
     """
-    from .api import configure
+    from wmr_cosim.robot.run import configure
 
     fmu_dir = Path(fmu_dir) if fmu_dir is not None else None
     s = configure(scenario, params=dict(params or {}), stop_time=stop_time)
@@ -383,7 +372,9 @@ def prepare(
     return s, notes
 
 
-def variant_metrics(result: Result, scenario: Scenario, roles: Roles = Roles()) -> dict[str, float]:
+def variant_metrics(
+    result: Result, scenario: Scenario, roles: Roles = PAPER_NAMES
+) -> dict[str, float]:
     """All metrics of :data:`COLUMNS` that the result's columns allow (SI units).
 
     Args:
@@ -431,7 +422,7 @@ def variant_metrics(result: Result, scenario: Scenario, roles: Roles = Roles()) 
         and int(path_inst.parameters.get("path_type", 0)) == 0
         and f"{roles.path}.e_y" in result
     ):
-        from .robot import cross_track_reference
+        from wmr_cosim.robot.report import cross_track_reference
 
         ref = cross_track_reference(result, scenario)
         if ref is not None:
@@ -446,7 +437,7 @@ def run_variant(
     *,
     params: Mapping[str, ParamValue | None] | None = None,
     stop_time: float | None = None,
-    roles: Roles = Roles(),
+    roles: Roles = PAPER_NAMES,
     output_csv: str | Path | None = None,
     fmu_dir: str | Path | None = None,
     progress: bool = False,
@@ -469,7 +460,7 @@ def run_variant(
         ScenarioError, ConnectionSpecError, FMULoadError: the variant cannot be set up
             (checked before anything runs).
     """
-    from .api import simulate
+    from wmr_cosim.robot.run import simulate
 
     s, notes = prepare(scenario, variant, params=params, stop_time=stop_time, fmu_dir=fmu_dir)
     try:
@@ -493,7 +484,7 @@ def compare(
     base_label: str = "base",
     params: Mapping[str, ParamValue | None] | None = None,
     stop_time: float | None = None,
-    roles: Roles = Roles(),
+    roles: Roles = PAPER_NAMES,
     out_dir: str | Path | None = None,
     plot: bool = True,
     fmu_dir: str | Path | None = None,
@@ -524,7 +515,7 @@ def compare(
     Raises:
         ScenarioError: a bad variant (checked for all variants before the first run).
     """
-    from .api import load
+    from wmr_cosim.scenario import load
 
     base = load(scenario) if isinstance(scenario, str | Path) else scenario
     todo: list[tuple[str, Variant]] = [(base_label, Variant())] if include_base else []
@@ -580,7 +571,7 @@ def compare(
 # plots
 
 
-def plot_overlays(table: Comparison, out_dir: str | Path, roles: Roles = Roles()) -> list[Path]:
+def plot_overlays(table: Comparison, out_dir: str | Path, roles: Roles = PAPER_NAMES) -> list[Path]:
     """Overlay plots of all runs: cross-track error, trajectories, steering, speed.
 
     Args:
@@ -596,7 +587,7 @@ def plot_overlays(table: Comparison, out_dir: str | Path, roles: Roles = Roles()
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .robot import reference_path
+    from wmr_cosim.robot.report import reference_path
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -703,82 +694,3 @@ def plot_overlays(table: Comparison, out_dir: str | Path, roles: Roles = Roles()
     ax.set_title(f"{name}: speed")
     finish(fig, ax, "speed")
     return written
-
-
-# --------------------------------------------------------------------------------------------
-# command line
-
-
-def _cmd_compare(args: argparse.Namespace) -> int:
-    from .api import load
-    from .scenario import parse_override
-
-    scenario = load(args.scenario)
-    params = dict(parse_override(s) for s in args.set)
-    variants: dict[str, Variant] = {}
-    for text in args.swap:
-        label, variant = parse_swap(text, list(scenario.instances))
-        if label in variants or (label == "base" and not args.no_base):
-            raise ScenarioError(f"--swap {text!r}: label {label!r} used twice; give LABEL:...")
-        variants[label] = variant
-    if not variants and args.no_base:
-        raise ScenarioError("nothing to run: --no-base without --swap")
-    out = Path(args.out or Path("results") / f"compare_{scenario.name}")
-    table = compare(
-        scenario,
-        variants,
-        include_base=not args.no_base,
-        params=params,
-        stop_time=args.stop_time,
-        out_dir=out,
-        plot=not args.no_plot,
-        progress=not args.quiet,
-        log=None if args.quiet else print,
-    )
-    if not args.quiet:
-        print(f"{scenario.name}: {len(table.runs)} runs")
-        print(table.to_text())
-        for run in table.runs:
-            for note in run.notes:
-                print(f"  note: {run.label}: {note}")
-        print(f"  table: {out / 'comparison.csv'}, {out / 'comparison.md'}")
-    failed = [run for run in table.runs if run.error is not None]
-    for run in failed:
-        print(f"wmr-cosim compare: {run.label} failed: {run.error}", file=sys.stderr)
-    return 2 if failed else 0
-
-
-def add_subcommand(subparsers: Any) -> None:
-    """Register ``wmr-cosim compare`` (called by :func:`wmr_cosim.cli.make_parser`)."""
-    p = subparsers.add_parser(
-        "compare",
-        help="run a scenario and variants with other FMUs swapped in; table of metrics, plots",
-        description=(
-            "Run SCENARIO (the base) and one variant per --swap, then write "
-            "comparison.csv, comparison.md, overlay plots and every run's results.csv "
-            "into --out (default results/compare_<scenario>)."
-        ),
-    )
-    p.add_argument("scenario", type=Path, help="scenario file (.toml or .ssp)")
-    p.add_argument(
-        "--swap",
-        action="append",
-        default=[],
-        metavar="[LABEL:]INSTANCE=FMU[,...]",
-        help="a variant: INSTANCE=FMU swaps an FMU (a component name such as PurePursuit, "
-        "Stanley, PIMotorControl, or a .fmu path), INSTANCE.VARIABLE=VALUE sets a parameter "
-        "for this variant; repeatable, one variant each",
-    )
-    p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="INSTANCE.VARIABLE=VALUE",
-        help="override a parameter or start value in every run (repeatable)",
-    )
-    p.add_argument("--out", type=Path, help="output folder (default results/compare_<scenario>)")
-    p.add_argument("--stop-time", type=float, metavar="S", help="end of every run [s]")
-    p.add_argument("--no-base", action="store_true", help="run only the --swap variants")
-    p.add_argument("--no-plot", action="store_true", help="do not draw the overlay plots")
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress, no table on stdout")
-    p.set_defaults(func=_cmd_compare)

@@ -11,32 +11,26 @@ import importlib
 import json
 import logging
 import sys
-import time
 from pathlib import Path
 
-from .errors import FMUError, WmrCosimError
+from wmr_cosim.engine.options import ALGORITHMS, FMU_LOGGING
+from wmr_cosim.errors import FMUError, WmrCosimError
+from wmr_cosim.scenario import default_scenario, load
 
 EXIT_USER_ERROR = 2
 
 # modules that define more subcommands through add_subcommand(subparsers)
 FEATURE_COMMANDS = (
-    "wmr_cosim.design",
-    "wmr_cosim.ssp",
-    "wmr_cosim.hostenv",
-    "wmr_cosim.compare",
-    "wmr_cosim.sweep",
+    "wmr_cosim.cli.design",
+    "wmr_cosim.cli.ssp",
+    "wmr_cosim.cli.hostenv",
+    "wmr_cosim.cli.compare",
+    "wmr_cosim.cli.sweep",
 )
 
 
-def default_scenario() -> Path:
-    """``scenarios/paper_fig4.toml`` of the source checkout (the main job)."""
-    from .build import COMPONENTS_DIR
-
-    return COMPONENTS_DIR.parent / "scenarios" / "paper_fig4.toml"
-
-
 def _cmd_build(args: argparse.Namespace) -> int:
-    from . import build
+    from wmr_cosim import build
 
     editions = None
     if args.edition or args.fmi_version:
@@ -47,7 +41,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
             and key[1] in (args.fmi_version or build.FMI_VERSIONS)
         ]
     try:
-        build.build(args.names or None, args.dest, args.force, editions=editions)
+        build.build(args.names or None, args.dest, args.force, log=print, editions=editions)
     except build.BuildError as err:
         print(f"wmr-cosim build: error: {err}", file=sys.stderr)
         return 1
@@ -60,49 +54,45 @@ def _print(args: argparse.Namespace, text: str) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from . import robot
-    from .scenario import load, parse_override
+    from wmr_cosim.robot import report as robot
+    from wmr_cosim.scenario import parse_override
 
     scenario = load(args.scenario or default_scenario())  # TOML, or SSP by suffix
     scenario = scenario.with_overrides(dict(parse_override(s) for s in args.set))
     out_dir = Path(args.out or Path("results") / scenario.name)
     out_dir.mkdir(parents=True, exist_ok=True)
     csv_path = out_dir / "results.csv"
-    started = time.perf_counter()
-    if args.monolithic:
-        from .monolithic import run_monolithic
+    from wmr_cosim import api
 
-        result = run_monolithic(scenario)
-        result.to_csv(csv_path)
-        mode = "monolithic reference (scipy DOP853, rtol 1e-10)"
-    else:
-        sim = scenario.cosimulation(
+    try:
+        result = api.simulate(
+            scenario,
+            algorithm=args.algorithm,
             output_csv=csv_path,
             progress=not args.quiet,
             fmu_logging=args.log_level,
-            algorithm=args.algorithm,
+            monolithic=args.monolithic,
+            isolate=args.isolate,
+            timeout=args.timeout,
         )
-        try:
-            with sim:
-                if args.isolate or args.timeout is not None:
-                    from .isolate import run_isolated  # a crashing or hanging FMU: see there
-
-                    result = run_isolated(sim, timeout=args.timeout)
-                else:
-                    result = sim.run()
-        except FMUError as err:
-            print(f"wmr-cosim: error: {err}", file=sys.stderr)
-            print(f"wmr-cosim: results up to the failure are in {csv_path}", file=sys.stderr)
-            return EXIT_USER_ERROR
+    except FMUError as err:
+        print(f"wmr-cosim: error: {err}", file=sys.stderr)
+        print(f"wmr-cosim: results up to the failure are in {csv_path}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    if args.monolithic:
+        mode = "monolithic reference (scipy DOP853, rtol 1e-10)"
+    else:
         mode = f"co-simulation ({args.algorithm or scenario.algorithm})"
-    wall = time.perf_counter() - started
+    wall = result.wall_time
     numbers = robot.summary(result, scenario)
     numbers["wall_time_s"] = wall
     numbers["real_time_factor"] = (scenario.stop_time - scenario.start_time) / wall
     plots = [] if args.no_plot else robot.plot(result, scenario, out_dir)
     adaptive = not args.monolithic and (args.algorithm or scenario.algorithm) == "adaptive"
     if adaptive and not args.no_plot and (out_dir / "steps.csv").is_file():
-        from .adaptive import plot_steps  # the step log the adaptive run wrote next to the CSV
+        from wmr_cosim.engine.adaptive import (
+            plot_steps,  # the step log the adaptive run wrote next to the CSV
+        )
 
         plots.append(plot_steps(out_dir / "steps.csv", out_dir / "steps.png"))
     (out_dir / "summary.json").write_text(json.dumps(numbers, indent=2) + "\n")
@@ -118,7 +108,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
-    from .scenario import load
 
     scenario = load(args.scenario or default_scenario())
     sim = scenario.cosimulation()
@@ -148,12 +137,11 @@ def _cmd_info(args: argparse.Namespace) -> int:
 def _cmd_validate(args: argparse.Namespace) -> int:
     from fmpy.validation import validate_fmu
 
-    from . import build
+    from wmr_cosim import build
 
     paths = [Path(p) for p in args.fmus]
     if not paths:
-        build.build(log=None)
-        paths = [build.fmu_path(name) for name in build.COMPONENTS]
+        paths = [report.path for report in build.build(log=None)]  # every edition built here
     failed = 0
     for path in paths:
         if not path.is_file():
@@ -215,13 +203,13 @@ def make_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--algorithm",
-        choices=["gauss-seidel", "jacobi", "adaptive"],
+        choices=ALGORITHMS,
         help="override the scenario's (adaptive: [scenario.adaptive], docs/scenarios.md)",
     )
     p.add_argument(
         "--log-level",
         default="warning",
-        choices=["off", "error", "warning", "info", "debug"],
+        choices=FMU_LOGGING,
         help="FMU log messages to show (default: warning)",
     )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
@@ -247,15 +235,9 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("fmus", nargs="*", help="FMU files (default: the project's, built if needed)")
     p.set_defaults(func=_cmd_validate)
 
-    # subcommands that live with their feature module: add_subcommand(sub) registers them
+    # the commands of the other CLI modules: add_subcommand(sub) registers them
     for name in FEATURE_COMMANDS:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as err:
-            if err.name == name:  # feature not present in this checkout
-                continue
-            raise
-        module.add_subcommand(sub)
+        importlib.import_module(name).add_subcommand(sub)
     return parser
 
 
@@ -293,7 +275,3 @@ def entry() -> None:
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(code)
-
-
-if __name__ == "__main__":
-    entry()

@@ -3,12 +3,12 @@
 An FMU is native code loaded into the process that calls it. One that crashes (a segfault,
 ``exit()``) ends that process, and one that hangs in ``fmi2DoStep`` cannot be interrupted
 (pythonfmu FMUs do not even react to Ctrl-C). :func:`run_isolated` therefore runs
-:meth:`CoSimulation.run <wmr_cosim.master.CoSimulation.run>` in a fresh Python interpreter
-(``python -m wmr_cosim.isolate``), and the caller only waits:
+:meth:`CoSimulation.run <wmr_cosim.engine.master.CoSimulation.run>` in a fresh Python interpreter
+(``python -m wmr_cosim.engine.isolate``), and the caller only waits:
 
 - the child writes the results CSV as the run goes (the master's ``output_csv``: rows
   flushed to ``FILE.partial`` at least every second of wall time);
-- it reports back the :class:`~wmr_cosim.results.Result`, or the exception the run raised
+- it reports back the :class:`~wmr_cosim.engine.results.Result`, or the exception the run raised
   (an :class:`~wmr_cosim.errors.FMUError` is re-raised in the caller unchanged);
 - if it dies without reporting (killed by a signal, or exited), or does not finish within
   ``timeout`` seconds (then it is killed), :class:`IsolatedRunError` says how it ended, the
@@ -19,12 +19,11 @@ An FMU is native code loaded into the process that calls it. One that crashes (a
   child could not remove them itself.
 
 The co-simulation is sent to the child with :mod:`pickle`: its sources must be picklable (the
-scenario-file sources of :mod:`wmr_cosim.sources` are; a lambda is not).
+scenario-file sources of :mod:`wmr_cosim.engine.sources` are; a lambda is not).
 """
 
 from __future__ import annotations
 
-import copy
 import faulthandler
 import logging
 import os
@@ -40,11 +39,11 @@ import traceback
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from wmr_cosim.errors import WmrCosimError
-from wmr_cosim.results import Result, partial_path
+from wmr_cosim.engine.results import Result, partial_path
+from wmr_cosim.errors import IsolatedRunError, WmrCosimError
 
 if TYPE_CHECKING:
-    from wmr_cosim.master import CoSimulation
+    from wmr_cosim.engine.master import CoSimulation
 
 __all__ = ["IsolatedRunError", "run_isolated"]
 
@@ -52,35 +51,13 @@ log = logging.getLogger(__name__)
 
 _STACK_FRAMES = 4  # innermost frames quoted in an IsolatedRunError
 _DUMP_WAIT = 1.0  # s to let the child dump its stack before it is killed
-_FRAME = re.compile(r'^\s*File "(?P<file>[^"]+)", line (?P<line>\d+) in (?P<func>\S+)')
+#: A line of a faulthandler dump that names a Python frame (file, line, function).
+FRAME_LINE = re.compile(r'^\s*File "(?P<file>[^"]+)", line (?P<line>\d+) in (?P<func>\S+)')
 _EXTRACTED = re.compile(r"wmr_cosim_[^/\\]+[/\\]\d+_(?P<instance>[^/\\]+)[/\\]resources[/\\]")
 
 
-class IsolatedRunError(WmrCosimError):
-    """The child process running the co-simulation crashed, exited or timed out.
-
-    ``returncode`` is the child's exit status (negative: killed by that signal),
-    ``timed_out`` whether the caller stopped it, ``stack`` the innermost Python frames it was
-    in (may be empty), ``result`` the rows saved before (or None), ``csv`` where they are.
-    """
-
-    def __init__(
-        self,
-        message: str,
-        *,
-        returncode: int | None = None,
-        timed_out: bool = False,
-        stack: list[str] | None = None,
-        csv: Path | None = None,
-    ):
-        self.returncode = returncode
-        self.timed_out = timed_out
-        self.stack = list(stack or [])
-        self.csv = csv
-        super().__init__(message)
-
-
-def _signal_name(number: int) -> str:
+def signal_name(number: int) -> str:
+    """The name of signal ``number`` (``SIGSEGV``), or ``signal N``."""
     try:
         return signal.Signals(number).name
     except ValueError:
@@ -103,16 +80,14 @@ def run_isolated(
     if timeout is not None and not timeout > 0:
         raise WmrCosimError(f"--timeout must be a positive number of seconds, got {timeout!r}")
     sim.check()
-    job = copy.copy(sim)
-    job._md_cache = {}  # read again in the child; keeps the pickle small
-    job._tmpdirs = []
+    job = sim  # its extraction folders are not pickled (CoSimulation.__getstate__)
     job_log_level = logging.getLogger().getEffectiveLevel()
     try:
         payload = pickle.dumps({"sim": job, "log_level": job_log_level})
     except Exception as exc:
         raise WmrCosimError(
             f"cannot run the co-simulation in a child process: it is not picklable ({exc}); "
-            "use sources from wmr_cosim.sources or module-level functions instead of lambdas"
+            "use sources from wmr_cosim.engine.sources or module-level functions instead of lambdas"
         ) from exc
 
     root = Path(tempfile.mkdtemp(prefix="wmr_cosim_isolate_"))
@@ -130,7 +105,14 @@ def _supervise(
     child_tmp.mkdir()
     job_file.write_bytes(payload)
     env = {**os.environ, "TMPDIR": str(child_tmp), "TEMP": str(child_tmp), "TMP": str(child_tmp)}
-    cmd = [python, "-m", "wmr_cosim.isolate", str(job_file), str(outcome_file), str(stack_file)]
+    cmd = [
+        python,
+        "-m",
+        "wmr_cosim.engine.isolate",
+        str(job_file),
+        str(outcome_file),
+        str(stack_file),
+    ]
     started = time.monotonic()
     proc = subprocess.Popen(cmd, env=env)
     timed_out = False
@@ -167,7 +149,7 @@ def _supervise(
     if timed_out:
         what = f"did not finish within the timeout of {timeout:g} s and was killed"
     elif code is not None and code < 0:
-        what = f"was killed by {_signal_name(-code)} (the process crashed)"
+        what = f"was killed by {signal_name(-code)} (the process crashed)"
     else:
         what = f"exited with status {code} without reporting a result (an FMU called exit?)"
     message = f"the co-simulation process {what} after {wall:.3g} s of wall time"
@@ -246,7 +228,7 @@ def _parse_stack(path: Path) -> list[str]:
         if "most recent call first" in line:
             threads.append([])
             continue
-        match = _FRAME.match(line)
+        match = FRAME_LINE.match(line)
         if threads and match:
             where = f"{match['func']} ({match['file']}:{match['line']})"
             threads[-1].append((match["func"], where))
@@ -316,7 +298,7 @@ def _write_outcome(path: Path, outcome: dict[str, Any]) -> None:
 
 
 def _child_main(argv: list[str]) -> int:
-    """``python -m wmr_cosim.isolate JOB OUTCOME STACK``: run the pickled co-simulation."""
+    """``python -m wmr_cosim.engine.isolate JOB OUTCOME STACK``: run the pickled co-simulation."""
     job_file, outcome_file, stack_file = (Path(a) for a in argv)
     stack_fh = stack_file.open("w")
     faulthandler.enable(file=stack_fh, all_threads=True)  # segfault, abort, ...

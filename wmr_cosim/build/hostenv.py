@@ -22,7 +22,6 @@ the lines this prints, so users and the test use the same ones.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import platform
@@ -32,9 +31,8 @@ import sys
 import sysconfig
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
-__all__ = ["HostEnvironment", "add_subcommand", "format_environment", "host_environment"]
+__all__ = ["HostEnvironment", "format_environment", "host_environment"]
 
 SHELLS = ("sh", "cmd", "powershell", "json")
 
@@ -189,34 +187,3 @@ def format_environment(env: HostEnvironment, shell: str = "sh") -> str:
             else:
                 lines.append(f"$env:{name} = '{escaped}'")
     return "\n".join(lines)
-
-
-def _cmd_host_env(args: argparse.Namespace) -> int:
-    system = args.system or platform.system()
-    env = host_environment(system)
-    shell = args.shell or ("cmd" if system == "Windows" else "sh")
-    print(format_environment(env, "json" if args.json else shell))
-    if not env.ok:
-        print("wmr-cosim host-env: no settings make these FMUs work there", file=sys.stderr)
-        return 1
-    return 0
-
-
-def add_subcommand(subparsers: Any) -> None:
-    """Register ``wmr-cosim host-env``."""
-    p = subparsers.add_parser(
-        "host-env",
-        help="print the environment a non-Python host (C, Simulink, Dymola) needs for the FMUs",
-        description="Print, for the running Python environment, the environment variables a "
-        "non-Python FMU host needs to load pythonfmu FMUs (LD_PRELOAD, PYTHONHOME, PYTHONPATH "
-        "on Linux; the PATH entry on Windows), as lines for a shell. Example: "
-        'eval "$(wmr-cosim host-env)" && ./my_host',
-    )
-    p.add_argument("--shell", choices=SHELLS[:3], help="syntax (default: sh, cmd on Windows)")
-    p.add_argument("--json", action="store_true", help="print JSON instead of shell lines")
-    p.add_argument(
-        "--system",
-        choices=("Linux", "Windows", "Darwin"),
-        help="describe another platform's needs for this Python (default: this platform)",
-    )
-    p.set_defaults(func=_cmd_host_env)

@@ -1,19 +1,26 @@
 """The paper's three-instance loop: which instance plays which part, and its standard wiring.
 
-Shared by the tools that know the robot's equations beyond the FMUs (the monolithic
-reference, the design tool): they accept a scenario only if its instances are our
-components, at most one of each, connected port by name as in the paper's scenarios.
+The one place that answers "which instance is the plant, the motor control, the path
+controller": :func:`loop_roles` for the tools that read results (plots, summaries, metrics of
+compare and sweep), which accept any scenario and use what they find; :func:`paper_roles` for
+the tools that know the robot's equations beyond the FMUs (the monolithic reference, the
+design tool), which accept a scenario only if its instances are our components, at most one of
+each, connected port by name as in the paper's scenarios.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
-from .errors import ScenarioError, WmrCosimError
-from .scenario import Scenario
+from wmr_cosim.errors import ScenarioError, WmrCosimError
+from wmr_cosim.scenario import Scenario
 
 #: our component -> the part it plays in the loop
 ROLE_OF_COMPONENT = {"TricyclePlant": "plant", "MotorControl": "motor", "PathController": "path"}
+
+#: role -> the instance name the paper's scenarios use (a swapped-in FMU keeps it)
+CONVENTIONAL_NAMES = {"plant": "plant", "motor": "motor", "path": "path"}
 
 #: (source role, output, target role, input) of the paper's loop
 STANDARD_WIRING = frozenset(
@@ -31,6 +38,45 @@ STANDARD_WIRING = frozenset(
         ("motor", "u_steer", "plant", "u_steer"),
     }
 )
+
+
+@dataclass(frozen=True)
+class Roles:
+    """Instance names of the path controller, the motor control and the plant."""
+
+    path: str = "path"
+    motor: str = "motor"
+    plant: str = "plant"
+
+
+#: the roles under the paper's instance names
+PAPER_NAMES = Roles()
+
+
+def loop_roles(scenario: Scenario) -> Roles:
+    """Which instance plays which part, for reading results; no check of the wiring.
+
+    The plant and the path controller are the instances of our components (by FMU, also a
+    path to one of our FMU files), else the instances with the paper's names; the motor
+    control is whatever feeds the plant's drive voltage (so a swapped-in motor loop counts),
+    else our MotorControl, else the paper's name. A part that no instance plays gets the
+    paper's name, which then names no instance.
+
+    Args:
+        scenario: the scenario to read.
+    """
+    by_kind = {}
+    for inst in scenario.instances.values():
+        role = ROLE_OF_COMPONENT.get(inst.kind or "")
+        if role is not None:
+            by_kind.setdefault(role, inst.name)
+    plant = by_kind.get("plant", CONVENTIONAL_NAMES["plant"])
+    feeds = {dst: src for src, dst in scenario.connections}
+    fed_by = feeds.get(f"{plant}.u_drive")
+    motor = (
+        fed_by.partition(".")[0] if fed_by else by_kind.get("motor", CONVENTIONAL_NAMES["motor"])
+    )
+    return Roles(path=by_kind.get("path", CONVENTIONAL_NAMES["path"]), motor=motor, plant=plant)
 
 
 def port_defaults(ports: Any) -> dict[str, Any]:

@@ -13,7 +13,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from .results import Result
+from wmr_cosim.engine.results import Result
 
 #: Settling band: |e_y| must stay within this fraction of its largest magnitude ...
 SETTLING_FRACTION = 0.02

@@ -17,20 +17,14 @@ from wmr_components.path_controller import paths as path_paths
 from wmr_components.path_controller import tracking as path_tracking
 from wmr_components.path_controller.slave import PORTS as PATH_PORTS
 from wmr_components.tricycle_plant.slave import PORTS as PLANT_PORTS
-
-from .results import Result
-from .scenario import Scenario
-
-# instance names the paper's scenarios use; a swapped-in FMU with the same ports keeps them
-_CONVENTIONAL = {"TricyclePlant": "plant", "MotorControl": "motor", "PathController": "path"}
+from wmr_cosim.engine.results import Result
+from wmr_cosim.robot.roles import loop_roles
+from wmr_cosim.scenario import Scenario
 
 
-def _role(scenario: Scenario, component: str) -> str | None:
-    """The instance playing ``component``'s part: by FMU, else by the conventional name."""
-    for inst in scenario.instances.values():
-        if inst.kind == component:
-            return inst.name
-    name = _CONVENTIONAL.get(component)
+def _role(scenario: Scenario, role: str) -> str | None:
+    """The instance playing ``role`` (:func:`~wmr_cosim.robot.roles.loop_roles`), if any."""
+    name = getattr(loop_roles(scenario), role)
     return name if name in scenario.instances else None
 
 
@@ -47,8 +41,8 @@ def cross_track_reference(result: Result, scenario: Scenario) -> np.ndarray | No
     with triple-pole gains (gain_mode 0); eq. (12) is that controller's promise, not a
     swapped-in one's.
     """
-    path = _role(scenario, "PathController")
-    plant = _role(scenario, "TricyclePlant")
+    path = _role(scenario, "path")
+    plant = _role(scenario, "plant")
     if path is None or plant is None or scenario.instances[path].kind != "PathController":
         return None
     if int(_param(scenario, path, PATH_PORTS, "gain_mode")) != 0:
@@ -91,9 +85,9 @@ def reference_path(scenario: Scenario, instance: str) -> path_paths.Path | None:
 def summary(result: Result, scenario: Scenario) -> dict[str, float]:
     """Key numbers of a run (SI units): final errors, peaks, deviation from eq. (12)."""
     out: dict[str, float] = {}
-    path = _role(scenario, "PathController")
-    plant = _role(scenario, "TricyclePlant")
-    motor = _role(scenario, "MotorControl")
+    path = _role(scenario, "path")
+    plant = _role(scenario, "plant")
+    motor = _role(scenario, "motor")
     names = set(result.names)
     if path is not None:
         for e in ("e_x", "e_y", "e_theta"):
@@ -131,9 +125,9 @@ def plot(result: Result, scenario: Scenario, out_dir: Path) -> list[Path]:
     import matplotlib.pyplot as plt
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    path = _role(scenario, "PathController")
-    plant = _role(scenario, "TricyclePlant")
-    motor = _role(scenario, "MotorControl")
+    path = _role(scenario, "path")
+    plant = _role(scenario, "plant")
+    motor = _role(scenario, "motor")
     t = result["time"]
     written = []
     for kind in scenario.plots:

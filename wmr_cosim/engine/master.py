@@ -1,0 +1,330 @@
+"""The co-simulation master: runs FMI 2.0 co-simulation FMUs connected output -> input.
+
+It knows nothing about the models it runs. :meth:`CoSimulation.check` plans the run
+(:mod:`wmr_cosim.engine.plan`: model descriptions, parameters, connections, sources,
+recording, time grid, execution order) without loading anything. :meth:`CoSimulation.run`
+extracts each FMU into one temporary folder (always removed; unsafe archives are refused),
+instantiates all, calls ``fmi2SetupExperiment(t0)`` (no stop time: the FMU's own ``t + h`` may
+land a rounding error past it), sets start values of variables with ``initial="approx"``,
+enters initialization mode, sets the other parameters and start values, exits it; then reads
+every instance's outputs and, in execution order, sets each instance's inputs and reads its
+outputs again. That state is the first recorded row. The macro steps are the algorithm's
+(:mod:`wmr_cosim.engine.algorithms`).
+
+Status handling: ``fmi2Warning`` is logged and the run goes on. ``fmi2Discard`` from
+``fmi2DoStep`` stops a fixed-step run with :class:`FMUError` (there is no retry with a smaller
+step). ``fmi2Error`` and ``fmi2Fatal`` stop the run with :class:`FMUError` naming the instance,
+the time, the call and the FMU's last log messages; that instance is never called again (a
+pythonfmu instance crashes the process on a call after a fatal status), the others are
+terminated and freed. A NaN or infinite value is never passed to an FMU input. After any
+failure the rows recorded so far are on the exception as ``err.result`` and in ``output_csv``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import logging
+import shutil
+import tempfile
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from fmpy.fmi2 import fmi2False
+
+from wmr_cosim.engine.algorithms import (
+    Algorithm,
+    RunContext,
+    algorithm_named,
+)
+from wmr_cosim.engine.archive import ArchiveError, safe_extract
+from wmr_cosim.engine.instance import (
+    Instance,
+    format_time,
+    get_outputs,
+    guard_pythonfmu_module,
+    set_inputs,
+)
+from wmr_cosim.engine.model_description import other_platform_binary
+from wmr_cosim.engine.options import FIXED_STEP_ALGORITHMS, FMU_LOGGING
+from wmr_cosim.engine.plan import (
+    Connection,
+    InstanceSpec,
+    Plan,
+    SourceFn,
+    check_time_grid,
+    make_plan,
+)
+from wmr_cosim.engine.results import Recorder, Result, RowWriter
+from wmr_cosim.errors import FMULoadError, SetupError, WmrCosimError
+
+__all__ = [
+    "FMU_LOGGING",
+    "CoSimulation",
+    "Connection",
+    "InstanceSpec",
+    "guard_pythonfmu_module",
+]
+
+log = logging.getLogger(__name__)
+
+
+class CoSimulation:
+    """A co-simulation of FMI 2.0 co-simulation FMUs; see the module docstring for the rules.
+
+    Use as a context manager (or call :meth:`close`) so extracted FMUs are removed even if a
+    run is interrupted; :meth:`run` removes its own extraction folder in any case.
+    """
+
+    def __init__(
+        self,
+        instances: Sequence[InstanceSpec],
+        connections: Sequence[Connection],
+        *,
+        sources: Mapping[str, SourceFn] | None = None,
+        start_time: float = 0.0,
+        stop_time: float,
+        base_step: float,
+        algorithm: str | Algorithm = "gauss-seidel",
+        record: Sequence[str] | None = None,
+        record_interval: float | None = None,
+        output_csv: str | Path | None = None,
+        progress: bool = False,
+        fmu_logging: str = "warning",
+    ):
+        """Describe a co-simulation; nothing is loaded until :meth:`check` or :meth:`run`.
+
+        Args:
+            instances: the FMU instances (:class:`InstanceSpec`), names unique.
+            connections: output -> input couplings (:class:`Connection`); an input takes
+                one feed.
+            sources: ``"instance.input"`` -> callable ``t -> float``
+                (:mod:`wmr_cosim.engine.sources`) for inputs not fed by a connection.
+            start_time: t0 [s].
+            stop_time: end of the run [s]; an integer number of ``base_step`` after t0.
+            base_step: the base communication step h [s]; t_n = t0 + n h.
+            algorithm: ``"gauss-seidel"``, ``"jacobi"`` (:mod:`wmr_cosim.engine.algorithms`)
+                or an :class:`~wmr_cosim.engine.algorithms.Algorithm` object.
+            record: ``"instance.variable"`` names to record (None: all outputs of all
+                instances).
+            record_interval: recording interval [s], an integer multiple of ``base_step``
+                (None: every step).
+            output_csv: CSV file that receives the rows as the run goes (None: none).
+            progress: show a tqdm progress bar on stderr.
+            fmu_logging: which FMU log messages reach the Python logger
+                ``"wmr_cosim.fmu"``: ``"off"`` (FMU logging switched off entirely, so an
+                FMUError cannot quote the FMU), ``"error"``, ``"warning"``, ``"info"`` or
+                ``"debug"``.
+        """
+        self.instances = list(instances)
+        self.connections = list(connections)
+        self.sources = dict(sources or {})
+        self.start_time = start_time
+        self.stop_time = stop_time
+        self.base_step = base_step
+        self.algorithm = algorithm
+        self.record = None if record is None else list(record)
+        self.record_interval = record_interval
+        self.output_csv = None if output_csv is None else Path(output_csv)
+        self.progress = progress
+        self.fmu_logging = fmu_logging
+        self._tmpdirs: list[Path] = []
+
+    # -- context management -----------------------------------------------------------------
+
+    def __enter__(self) -> CoSimulation:
+        return self
+
+    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
+        self.close()
+
+    def __getstate__(self) -> dict[str, Any]:
+        # a copy sent to another process (isolation, Dask) owns no extraction folder here
+        state = self.__dict__.copy()
+        state["_tmpdirs"] = []
+        return state
+
+    def close(self) -> None:
+        """Remove any extraction folder left behind (run() normally removes its own)."""
+        while self._tmpdirs:
+            shutil.rmtree(self._tmpdirs.pop(), ignore_errors=True)
+
+    # -- validation --------------------------------------------------------------------------
+
+    def check(self) -> None:
+        """Validate everything without running; raises a :class:`WmrCosimError` subclass."""
+        self._plan()
+
+    def execution_order(self) -> list[str]:
+        """Instance names in the order Gauss-Seidel steps them (:mod:`wmr_cosim.engine.graph`)."""
+        return self._plan()[0].order
+
+    def _algorithm(self) -> Algorithm:
+        if isinstance(self.algorithm, Algorithm):
+            return self.algorithm
+        if self.algorithm not in FIXED_STEP_ALGORITHMS:
+            raise SetupError(
+                f"expected one of {', '.join(FIXED_STEP_ALGORITHMS)} or an Algorithm, got "
+                f"{self.algorithm!r} (adaptive steps: wmr_cosim.engine.AdaptiveCoSimulation)",
+                field="algorithm",
+            )
+        return algorithm_named(self.algorithm)
+
+    def _plan(self) -> tuple[Plan, Algorithm]:
+        n_steps, record_every = check_time_grid(
+            self.start_time, self.stop_time, self.base_step, self.record_interval
+        )
+        algorithm = self._algorithm()
+        if self.fmu_logging not in FMU_LOGGING:
+            raise SetupError(
+                f"expected one of {', '.join(FMU_LOGGING)}, got {self.fmu_logging!r}",
+                field="fmu_logging",
+            )
+        plan = make_plan(
+            self.instances, self.connections, self.sources, self.record, n_steps, record_every
+        )
+        algorithm.check(plan)
+        return plan, algorithm
+
+    # -- running -----------------------------------------------------------------------------
+
+    def run(self) -> Result:
+        """Run the co-simulation and return the recorded :class:`Result`.
+
+        On failure the raised :class:`WmrCosimError` carries the rows computed so far as
+        ``err.result``, and ``output_csv`` (if given) holds them too.
+        """
+        plan, algorithm = self._plan()
+        recorder = Recorder(plan.record_names, plan.n_rows)
+        tmp = Path(tempfile.mkdtemp(prefix="wmr_cosim_"))
+        self._tmpdirs.append(tmp)
+        slaves: list[Instance] = []
+        writer: RowWriter | None = None
+        try:
+            if self.output_csv is not None:
+                writer = RowWriter(self.output_csv, plan.record_names)
+            self._instantiate(plan, tmp, slaves)  # fills slaves as it goes, for cleanup
+            state = self._initialize(plan, slaves, recorder)
+            by_name = {s.name: s for s in slaves}
+            algorithm.run(
+                RunContext(
+                    plan=plan,
+                    instances=[by_name[name] for name in plan.order],
+                    state=state,
+                    state_c=slaves[0].state_c,
+                    recorder=recorder,
+                    writer=writer,
+                    start_time=self.start_time,
+                    base_step=self.base_step,
+                    progress=self.progress,
+                )
+            )
+            t_end = self.start_time + plan.n_steps * self.base_step
+            errors = [e for e in (s.shutdown(t_end) for s in slaves) if e is not None]
+            if errors:
+                raise errors[0]
+        except BaseException as exc:
+            self._abort(slaves, recorder, writer, exc)
+            raise
+        finally:
+            for slave in slaves:
+                slave.release_log()
+            shutil.rmtree(tmp, ignore_errors=True)
+            if tmp in self._tmpdirs:
+                self._tmpdirs.remove(tmp)
+        if writer is not None:
+            writer.write(recorder.rows[writer.rows_written : recorder.count])
+            writer.close()
+        return recorder.result()
+
+    def _abort(
+        self,
+        slaves: list[Instance],
+        recorder: Recorder,
+        writer: RowWriter | None,
+        exc: BaseException,
+    ) -> None:
+        """After a failure: release healthy instances, keep what was computed, and say where."""
+        t = recorder.rows[recorder.count - 1, 0] if recorder.count else self.start_time
+        for slave in slaves:
+            try:
+                error = slave.shutdown(float(t))
+            except Exception as cleanup_exc:  # the first failure is the one reported
+                error = cleanup_exc
+            if error is not None and error is not exc:
+                log.warning("while stopping after a failure: %s", error)
+        count = recorder.count
+        detail = None
+        if writer is not None:
+            try:
+                if count:
+                    writer.write(recorder.rows[writer.rows_written : count])
+                    path = writer.close()
+                    detail = (
+                        f"the {count} rows computed up to "
+                        f"t={format_time(recorder.rows[count - 1, 0])} were saved to {path}"
+                    )
+                else:
+                    writer.discard()  # keep an older FILE rather than replace it by a header
+            except OSError as write_exc:
+                log.error("could not save partial results: %s", write_exc)
+        if isinstance(exc, WmrCosimError):
+            exc.result = recorder.result()
+            if detail:
+                exc.append_detail(detail)
+        elif detail:
+            log.error("run stopped by %s; %s", type(exc).__name__, detail)
+
+    def _instantiate(self, plan: Plan, tmp: Path, slaves: list[Instance]) -> None:
+        unzipped: dict[Path, Path] = {}
+        for k, ip in enumerate(plan.instances):
+            path = ip.spec.fmu.resolve()
+            if path not in unzipped:
+                target = tmp / f"{k}_{ip.name}"
+                try:
+                    unzipped[path] = safe_extract(path, target, skip=other_platform_binary)
+                except ArchiveError as exc:
+                    raise FMULoadError(
+                        f"cannot extract the FMU: {exc.reason}", path=ip.spec.fmu
+                    ) from exc
+            slave = Instance(ip, self.base_step)
+            slaves.append(slave)
+            slave.load(unzipped[path], self.fmu_logging)
+
+    def _initialize(self, plan: Plan, slaves: list[Instance], recorder: Recorder) -> np.ndarray:
+        """Initialize all instances, propagate at t0, record the first row; return the state.
+
+        The state holds time (slot 0) and every value read from the FMUs; their output
+        buffers are views into it.
+        """
+        t0 = self.start_time
+        state = np.zeros(plan.n_slots)
+        state_c = (ctypes.c_double * plan.n_slots).from_buffer(state)
+        for slave in slaves:
+            slave.allocate(state, state_c)
+        for slave in slaves:
+            slave.call("fmi2SetupExperiment", t0, fmi2False, 0.0, t0, fmi2False, 0.0)
+            for v, value in slave.plan.params_before_init:
+                slave.set_value(v, value, t0)
+        for slave in slaves:
+            slave.call("fmi2EnterInitializationMode", t0)
+            slave.lifecycle = "initializing"
+            for v, value in slave.plan.params_in_init:
+                slave.set_value(v, value, t0)
+        for slave in slaves:
+            slave.call("fmi2ExitInitializationMode", t0)
+            slave.lifecycle = "initialized"
+        # Initial propagation: read everything once so inputs fed "backwards" (from instances
+        # later in the order, which never feed a direct feedthrough) get a value, then go in
+        # execution order so feedthrough chains settle at t0.
+        for slave in slaves:
+            get_outputs(slave.hot, t0, True)
+        by_name = {s.name: s for s in slaves}
+        for name in plan.order:
+            set_inputs(by_name[name].hot, t0, state_c)
+            get_outputs(by_name[name].hot, t0, True)
+        state[0] = t0
+        np.take(state, plan.record_slots, out=recorder.rows[0], mode="clip")
+        recorder.count = 1
+        return state

@@ -1,0 +1,73 @@
+"""Scenarios: the formats (TOML, SSP) in and out, one :func:`load`, and :class:`Scenario`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from wmr_cosim.engine.options import ALGORITHMS
+from wmr_cosim.errors import ScenarioError
+from wmr_cosim.scenario.model import (
+    COMPONENT_NAMES,
+    EDITIONS,
+    FMI_VERSIONS,
+    InstanceConfig,
+    Scenario,
+)
+from wmr_cosim.scenario.toml import (
+    PLOT_KINDS,
+    load_scenario,
+    parse_adaptive,
+    parse_override,
+    parse_scenario,
+)
+
+__all__ = [
+    "ALGORITHMS",
+    "COMPONENT_NAMES",
+    "EDITIONS",
+    "FMI_VERSIONS",
+    "PLOT_KINDS",
+    "InstanceConfig",
+    "Scenario",
+    "default_scenario",
+    "load",
+    "load_scenario",
+    "parse_adaptive",
+    "parse_override",
+    "parse_scenario",
+]
+
+
+def default_scenario() -> Path:
+    """``scenarios/paper_fig4.toml`` of the source checkout (the main job)."""
+    from wmr_cosim.build import COMPONENTS_DIR
+
+    return COMPONENTS_DIR.parent / "scenarios" / "paper_fig4.toml"
+
+
+def load(path: str | Path) -> Scenario:
+    """Load a scenario from a TOML file or an SSP 1.0 archive/``.ssd``, by its suffix.
+
+    The one loader of the package: every command and API call that takes a scenario file
+    comes here.
+
+    Args:
+        path: a ``.toml`` scenario, an ``.ssp`` archive or an ``.ssd`` file.
+
+    Raises:
+        ScenarioError: the file cannot be read or is not a valid scenario (the message names
+            the file and the field), or its suffix is none of ``.toml``, ``.ssp``, ``.ssd``.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix == ".toml":
+        return load_scenario(path)
+    if suffix in (".ssp", ".ssd"):
+        from wmr_cosim.scenario.ssp import load_ssp
+
+        return load_ssp(path)
+    raise ScenarioError(
+        f"unknown scenario file type {path.suffix or '(no suffix)'!r}; expected a .toml "
+        "scenario or an SSP file (.ssp, .ssd)",
+        file=path,
+    )
