@@ -17,6 +17,7 @@ __all__ = [
     "FMUError",
     "FMULoadError",
     "IsolatedRunError",
+    "LoopConvergenceError",
     "NonFiniteValueError",
     "ResultsFileError",
     "ScenarioError",
@@ -168,6 +169,40 @@ class NonFiniteValueError(FMUError):
 def _rebuild_fmu_error(cls: type[FMUError], message: str, *fields: Any) -> FMUError:
     instance, time, call, status, log = fields
     return cls(message, instance=instance, time=time, call=call, status=status, log=log)
+
+
+class LoopConvergenceError(WmrCosimError):
+    """A loop solver did not converge at a communication point (``[scenario.loops]``).
+
+    Args:
+        message: the full message (loop, time, residual, iterations).
+        loop: the loop's label, e.g. ``"loop 1 (amp, plant)"`` (``err.loop``).
+        time: the communication point [s] (``err.time``).
+        residual: the largest scaled coupling residual reached (``err.residual``).
+        iterations: the iterations made (``err.iterations``).
+    """
+
+    def __init__(self, message: str, *, loop: str, time: float, residual: float, iterations: int):
+        self.loop = loop
+        self.time = time
+        self.residual = residual
+        self.iterations = iterations
+        super().__init__(message)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # keyword-only arguments: rebuilt by a function, so the error survives pickling
+        return (
+            _rebuild_loop_error,
+            (self.args[0], self.loop, self.time, self.residual, self.iterations),
+        )
+
+
+def _rebuild_loop_error(
+    message: str, loop: str, time: float, residual: float, iterations: int
+) -> LoopConvergenceError:
+    return LoopConvergenceError(
+        message, loop=loop, time=time, residual=residual, iterations=iterations
+    )
 
 
 class FMULoadError(WmrCosimError):

@@ -164,6 +164,9 @@ class Algorithm:
     """
 
     name = ""
+    #: True for an algorithm that solves algebraic loops (:mod:`wmr_cosim.engine.loops`):
+    #: the plan then keeps them (``plan.loops``) instead of refusing the system.
+    solves_loops = False
 
     def check(self, plan: Plan) -> None:
         """Refuse (raise a WmrCosimError) what this algorithm cannot run; called before loading.

@@ -12,7 +12,8 @@ Algebraic loops
     ``B.i -> B.o`` for each direct feedthrough inside an instance. A cycle in it is an
     algebraic loop: every value on it is needed to compute itself at the same time point, so no
     order of calls is right. :func:`find_algebraic_loop` returns such a cycle, and the master
-    refuses to run it (whatever the algorithm).
+    refuses to run it unless the scenario asks for a loop solver (:mod:`wmr_cosim.engine.loops`,
+    which gets every loop from :func:`algebraic_loops`).
 
 Execution order (Gauss-Seidel)
     For every connection ``A.o -> B.i`` (``A != B``) where ``B`` has direct feedthrough from
@@ -33,7 +34,15 @@ import logging
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
-__all__ = ["Edge", "execution_order", "find_algebraic_loop", "output_dependencies"]
+__all__ = [
+    "Edge",
+    "algebraic_loops",
+    "execution_order",
+    "execution_order_with_loops",
+    "find_algebraic_loop",
+    "output_dependencies",
+    "strongly_connected",
+]
 
 log = logging.getLogger(__name__)
 
@@ -65,11 +74,8 @@ def _has_feedthrough(feedthrough: Feedthrough, instance: str, input_name: str) -
     return any(input_name in ins for ins in feedthrough.get(instance, {}).values())
 
 
-def find_algebraic_loop(edges: Iterable[Edge], feedthrough: Feedthrough) -> list[str] | None:
-    """Return one algebraic loop as ``["a.y", "b.u", "b.y", "a.u"]`` or ``None`` if there is none.
-
-    The list starts at the smallest name on the cycle so the message is reproducible.
-    """
+def _variable_graph(edges: Iterable[Edge], feedthrough: Feedthrough) -> dict[str, list[str]]:
+    """Successors of each ``instance.variable`` (connections and direct feedthrough)."""
     succ: dict[str, list[str]] = {}
 
     def add(a: str, b: str) -> None:
@@ -82,6 +88,78 @@ def find_algebraic_loop(edges: Iterable[Edge], feedthrough: Feedthrough) -> list
         for out, ins in outs.items():
             for i in sorted(ins):
                 add(f"{inst}.{i}", f"{inst}.{out}")
+    return succ
+
+
+def strongly_connected(succ: Mapping[str, Iterable[str]]) -> list[list[str]]:
+    """The strongly connected components of a graph with a cycle in them, each sorted.
+
+    Tarjan's algorithm, iterative (a long chain cannot hit the recursion limit). A node is a
+    component of its own only if it has an edge to itself.
+
+    Args:
+        succ: node -> its successors (every successor also a key).
+    """
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    on_stack: set[str] = set()
+    stack: list[str] = []
+    found: list[list[str]] = []
+    counter = 0
+    for root in sorted(succ):
+        if root in index:
+            continue
+        work = [(root, iter(sorted(succ[root])))]
+        index[root] = low[root] = counter
+        counter += 1
+        stack.append(root)
+        on_stack.add(root)
+        while work:
+            node, children = work[-1]
+            child = next(children, None)
+            if child is not None:
+                if child not in index:
+                    index[child] = low[child] = counter
+                    counter += 1
+                    stack.append(child)
+                    on_stack.add(child)
+                    work.append((child, iter(sorted(succ[child]))))
+                elif child in on_stack:
+                    low[node] = min(low[node], index[child])
+                continue
+            work.pop()
+            if work:
+                parent = work[-1][0]
+                low[parent] = min(low[parent], low[node])
+            if low[node] == index[node]:
+                component = []
+                while True:
+                    member = stack.pop()
+                    on_stack.discard(member)
+                    component.append(member)
+                    if member == node:
+                        break
+                if len(component) > 1 or node in succ[node]:
+                    found.append(sorted(component))
+    return sorted(found)
+
+
+def algebraic_loops(edges: Iterable[Edge], feedthrough: Feedthrough) -> list[list[str]]:
+    """Every algebraic loop: the ``instance.variable`` names of each strongly connected part
+    of the variable graph (module docstring) that contains a cycle, each list sorted.
+
+    Two cycles that share a variable are one part; :func:`find_algebraic_loop` gives one
+    cycle in order, for messages.
+    """
+    return strongly_connected(_variable_graph(edges, feedthrough))
+
+
+def find_algebraic_loop(edges: Iterable[Edge], feedthrough: Feedthrough) -> list[str] | None:
+    """Return one algebraic loop as ``["a.y", "b.u", "b.y", "a.u"]`` or ``None`` if there is none.
+
+    The list starts at the smallest name on the cycle so the message is reproducible.
+    """
+    succ = _variable_graph(edges, feedthrough)
 
     # Iterative DFS with colours: grey nodes are on the current path, a grey successor closes
     # a cycle. Iterative so a long chain cannot hit the recursion limit.
@@ -156,3 +234,70 @@ def execution_order(
         for b in succ[name]:
             indegree[b] -= 1
     return order
+
+
+def execution_order_with_loops(
+    instances: Sequence[str],
+    edges: Iterable[Edge],
+    feedthrough: Feedthrough,
+    loops: Sequence[Iterable[str]],
+) -> list[str]:
+    """The Gauss-Seidel order of a system whose algebraic loops a solver iterates.
+
+    Each loop (its ``instance.variable`` names, :func:`algebraic_loops`) is first taken as
+    one node, at the place of its first listed instance, with its members in the order they
+    are listed: the loop's instances then step together and the order of the rest is what
+    :func:`execution_order` gives with the loop contracted. If that contracted graph has a
+    cycle (an instance both fed by the loop and feeding it, through feedthrough, such as a
+    controller between a plant's state output and an amplifier in the loop), the members get
+    places of their own instead: the order of :func:`execution_order` without the
+    connections inside the loops, which the solver iterates anyway.
+
+    Args:
+        instances: the instance names as listed.
+        edges: the connections.
+        feedthrough: per instance, output -> inputs with direct feedthrough.
+        loops: the algebraic loops.
+    """
+    edges = list(edges)
+    # loops that share an instance are one group (the solver iterates them together)
+    groups: list[set[str]] = []
+    for loop in loops:
+        group = {v.split(".", 1)[0] for v in loop}
+        for other in [g for g in groups if g & group]:
+            groups.remove(other)
+            group |= other
+        groups.append(group)
+    group_of = {name: k for k, group in enumerate(groups) for name in group}
+    inside = [
+        e
+        for e in edges
+        if e[0] in group_of and e[2] in group_of and group_of[e[0]] == group_of[e[2]]
+    ]
+    outside = [e for e in edges if e not in inside]
+
+    def node(name: str) -> str:
+        return f"loop {group_of[name]}" if name in group_of else name
+
+    nodes: list[str] = []
+    members: dict[str, list[str]] = {}
+    for name in instances:
+        n = node(name)
+        if n not in members:
+            nodes.append(n)
+            members[n] = []
+        members[n].append(name)
+    contracted = [(node(a), f"{a}.{o}", node(b), f"{b}.{i}") for a, o, b, i in outside]
+    through: dict[str, dict[str, frozenset[str]]] = {}
+    for name in instances:
+        for out, ins in feedthrough.get(name, {}).items():
+            through.setdefault(node(name), {})[f"{name}.{out}"] = frozenset(
+                f"{name}.{i}" for i in ins
+            )
+    succ: dict[str, set[str]] = {n: set() for n in nodes}
+    for a, _o, b, i in contracted:
+        if a != b and _has_feedthrough(through, b, i):
+            succ[a].add(b)
+    if strongly_connected(succ):
+        return execution_order(instances, outside, feedthrough)
+    return [name for n in execution_order(nodes, contracted, through) for name in members[n]]

@@ -182,7 +182,13 @@ class CoSimulation:
                 field="fmu_logging",
             )
         plan = make_plan(
-            self.instances, self.connections, self.sources, self.record, n_steps, record_every
+            self.instances,
+            self.connections,
+            self.sources,
+            self.record,
+            n_steps,
+            record_every,
+            allow_loops=algorithm.solves_loops,
         )
         algorithm.check(plan)
         return plan, algorithm

@@ -1,4 +1,5 @@
-"""What a run of the engine can be asked for: algorithms, FMU logging, adaptive step settings.
+"""What a run of the engine can be asked for: algorithms, FMU logging, adaptive step and loop
+settings.
 
 Kept free of fmpy and NumPy, so that the scenario layer and the command line can check and
 offer these choices without loading the engine.
@@ -58,3 +59,49 @@ class AdaptiveSettings:
     multirate: str = "synchronous"
     safety: float = 0.9
     nominal: Mapping[str, float] = field(default_factory=dict)
+
+
+#: How algebraic loops are handled (``[scenario.loops] solver``).
+LOOP_SOLVERS = ("refuse", "fixed-point", "newton")
+#: What a loop that does not converge does (``[scenario.loops] on_failure``).
+LOOP_FAILURE = ("stop", "warn")
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    """How algebraic loops (and, with ``iterate``, feedback loops) are solved
+    (``[scenario.loops]``, docs/scenarios.md, :mod:`wmr_cosim.engine.loops`).
+
+    Attributes:
+        solver: ``"refuse"`` (the default: a scenario with an algebraic loop is refused),
+            ``"fixed-point"`` (relaxed successive substitution, optionally Aitken) or
+            ``"newton"`` (Newton's method with a finite-difference Jacobian).
+        tolerance: convergence when every coupling residual ``|G(x) - x|`` is at most
+            ``tolerance * max(nominal, |x|)`` (the residual scaled by the signal's size).
+        max_iterations: most solver iterations per loop and communication point (Newton:
+            Jacobian evaluations not counted).
+        relaxation: fixed point: ``x <- x + relaxation * (G(x) - x)`` (> 0; below 1
+            damps, the first factor when ``aitken`` is on).
+        aitken: fixed point: adapt the relaxation each iteration (Aitken's delta-squared,
+            as in Kuettler and Wall, Comput. Mech. 43, 2008).
+        iterate: also iterate every feedback loop of instances that step every base step,
+            the whole macro step (strong coupling), not only the algebraic loops.
+        on_failure: ``"stop"`` (error naming the loop, time, residual and iterations; the
+            rows up to then are kept) or ``"warn"`` (go on with the last iterate, warn).
+        nominal: ``"instance.variable"`` -> the nominal size of a coupled output (default:
+            the variable's ``nominal`` attribute, else 1).
+    """
+
+    solver: str = "refuse"
+    tolerance: float = 1e-8
+    max_iterations: int = 50
+    relaxation: float = 1.0
+    aitken: bool = False
+    iterate: bool = False
+    on_failure: str = "stop"
+    nominal: Mapping[str, float] = field(default_factory=dict)
+
+    @property
+    def active(self) -> bool:
+        """A solver is chosen (anything but ``"refuse"``)."""
+        return self.solver != "refuse"

@@ -127,6 +127,11 @@ class Plan:
     record_names: list[str]
     record_slots: np.ndarray
     n_slots: int
+    # every connection as (source instance, output, target instance, input)
+    edges: list[graph.Edge] = field(default_factory=list)
+    # the algebraic loops a loop solver handles (allow_loops): per loop, the sorted
+    # "instance.variable" names of its strongly connected part (graph.algebraic_loops)
+    loops: list[list[str]] = field(default_factory=list)
 
     @property
     def n_rows(self) -> int:
@@ -143,6 +148,7 @@ def make_plan(
     record: Sequence[str] | None,
     n_steps: int,
     record_every: int,
+    allow_loops: bool = False,
 ) -> Plan:
     """Read and check the model descriptions, connections, sources and recorded names.
 
@@ -153,6 +159,9 @@ def make_plan(
         record: ``"instance.variable"`` names to record (None: every output).
         n_steps: base steps of the run (:func:`check_time_grid`).
         record_every: base steps between two recorded rows.
+        allow_loops: an algorithm solves algebraic loops (:mod:`wmr_cosim.engine.loops`):
+            keep them in ``plan.loops`` instead of refusing them, and order the instances
+            with the connections inside a loop left out (the solver iterates those).
 
     Raises:
         SetupError, ConnectionSpecError, AlgebraicLoopError, FMULoadError: what is wrong,
@@ -202,8 +211,14 @@ def make_plan(
         _mark_fed(fed, target, what)
         pending_feeds.append((dst_ip, dst, None, source))
 
-    loop = graph.find_algebraic_loop(edges, {n: ip.feedthrough for n, ip in plans.items()})
-    if loop is not None:
+    feedthrough = {n: ip.feedthrough for n, ip in plans.items()}
+    loop = graph.find_algebraic_loop(edges, feedthrough)
+    loops: list[list[str]] = []
+    names = [spec.name for spec in instances]
+    if loop is not None and allow_loops:
+        loops = graph.algebraic_loops(edges, feedthrough)
+        order = graph.execution_order_with_loops(names, edges, feedthrough, loops)
+    elif loop is not None:
         names = sorted({v.split(".", 1)[0] for v in loop})
         raise AlgebraicLoopError(
             "algebraic loop through direct feedthrough: "
@@ -213,11 +228,8 @@ def make_plan(
             "feedthrough, or a delay",
             loop=loop,
         )
-    order = graph.execution_order(
-        [spec.name for spec in instances],
-        edges,
-        {n: ip.feedthrough for n, ip in plans.items()},
-    )
+    else:
+        order = graph.execution_order(names, edges, feedthrough)
 
     # Recorded variables.
     if record is None:
@@ -288,6 +300,8 @@ def make_plan(
             [0] + [slots[(ip.name, v.name)] for ip, v in recorded], dtype=np.intp
         ),
         n_slots=next_slot,
+        edges=edges,
+        loops=loops,
     )
 
 

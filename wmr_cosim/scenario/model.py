@@ -84,6 +84,8 @@ class Scenario:
     plots: list[str] = field(default_factory=list)
     # [scenario.adaptive]: wmr_cosim.engine.adaptive.AdaptiveSettings (None: its defaults)
     adaptive: Any = None
+    # [scenario.loops]: wmr_cosim.engine.options.LoopSettings (None: loops are refused)
+    loops: Any = None
 
     def with_overrides(self, overrides: dict[str, Any]) -> Scenario:
         """A copy with ``instance.variable`` parameter/start values changed.
@@ -191,7 +193,19 @@ class Scenario:
         ]
         make: Any = CoSimulation
         extra: dict[str, Any] = {}
-        if (algorithm or self.algorithm) == "adaptive":
+        if self.loops is not None and self.loops.active:
+            if (algorithm or self.algorithm) == "adaptive":
+                raise ScenarioError(
+                    "loops are solved within a fixed-step algorithm ('gauss-seidel' or "
+                    "'jacobi'), not with algorithm 'adaptive'",
+                    field="loops.solver",
+                )
+            from wmr_cosim.engine.loops import LoopCoSimulation
+
+            make = LoopCoSimulation
+            nominal = {fmu_name(k): v for k, v in self.loops.nominal.items()}
+            extra["loops"] = replace(self.loops, nominal=nominal)
+        elif (algorithm or self.algorithm) == "adaptive":
             from wmr_cosim.engine.adaptive import AdaptiveCoSimulation, AdaptiveSettings
 
             make = AdaptiveCoSimulation

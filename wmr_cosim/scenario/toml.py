@@ -17,8 +17,11 @@ from wmr_cosim.engine.options import (
     ALGORITHMS,
     ESTIMATORS,
     FIXED_STEP_ALGORITHMS,
+    LOOP_FAILURE,
+    LOOP_SOLVERS,
     MULTIRATE,
     AdaptiveSettings,
+    LoopSettings,
 )
 from wmr_cosim.engine.sources import source_from_dict
 from wmr_cosim.errors import ScenarioError
@@ -38,7 +41,8 @@ _SCENARIO_KEYS = {
     "base_step": float,
     "algorithm": str,
     "record_interval": float,
-    "adaptive": dict,  # [scenario.adaptive], checked by wmr_cosim.engine.adaptive.parse_adaptive
+    "adaptive": dict,  # [scenario.adaptive], checked by parse_adaptive
+    "loops": dict,  # [scenario.loops], checked by parse_loops
 }
 _INSTANCE_KEYS = {
     "fmu": str,
@@ -174,6 +178,14 @@ def parse_scenario(data: dict[str, Any], path: Path | None = None) -> Scenario:
     adaptive = None
     if "adaptive" in values:
         adaptive = parse_adaptive(values["adaptive"], _where(path, "scenario.adaptive"))
+    loops = None
+    if "loops" in values:
+        loops = parse_loops(values["loops"], _where(path, "scenario.loops"))
+        if loops.active and algorithm == "adaptive":
+            raise ScenarioError(
+                f"{_where(path, 'scenario.loops.solver')}: loops are solved within a fixed-step "
+                "algorithm ('gauss-seidel' or 'jacobi'), not with algorithm = 'adaptive'"
+            )
 
     raw_instances = data.get("instances")
     if not isinstance(raw_instances, dict) or not raw_instances:
@@ -300,6 +312,7 @@ def parse_scenario(data: dict[str, Any], path: Path | None = None) -> Scenario:
         record=record,
         plots=list(plots),
         adaptive=adaptive,
+        loops=loops,
     )
 
 
@@ -399,3 +412,56 @@ def _positive(value: Any, where: str, zero_ok: bool = False) -> float:
         bound = ">= 0" if zero_ok else "> 0"
         raise ScenarioError(f"{where}: expected a finite number {bound}, got {value!r}")
     return value
+
+
+def parse_loops(table: Any, where: str = "scenario.loops") -> LoopSettings:
+    """Check a ``[scenario.loops]`` table (as read from TOML) and return the settings.
+
+    Args:
+        table: the table: field name -> value (fields of :class:`LoopSettings`).
+        where: where the table came from (file and table), for messages.
+
+    Raises:
+        ScenarioError: an unknown field, a wrong type or an impossible value, naming it.
+    """
+    if not isinstance(table, Mapping):
+        raise ScenarioError(f"{where}: expected a table, got {table!r}")
+    known = {f.name for f in fields(LoopSettings)}
+    values: dict[str, Any] = {}
+    for key, value in table.items():
+        here = f"{where}.{key}"
+        if key not in known:
+            raise ScenarioError(f"{where}: unknown field {key!r}; expected one of {sorted(known)}")
+        if key == "solver":
+            if value not in LOOP_SOLVERS:
+                raise ScenarioError(f"{here}: expected one of {LOOP_SOLVERS}, got {value!r}")
+            values[key] = value
+        elif key == "on_failure":
+            if value not in LOOP_FAILURE:
+                raise ScenarioError(f"{here}: expected one of {LOOP_FAILURE}, got {value!r}")
+            values[key] = value
+        elif key in ("tolerance", "relaxation"):
+            values[key] = _positive(value, here)
+        elif key == "max_iterations":
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ScenarioError(f"{here}: expected an integer >= 1, got {value!r}")
+            values[key] = value
+        elif key in ("aitken", "iterate"):
+            if not isinstance(value, bool):
+                raise ScenarioError(f"{here}: expected true or false, got {value!r}")
+            values[key] = value
+        else:  # nominal
+            if not isinstance(value, Mapping):
+                raise ScenarioError(f"{here}: expected a table 'instance.variable' = x")
+            nominal = {}
+            for name, x in value.items():
+                if "." not in name:
+                    raise ScenarioError(f"{here}: expected 'instance.variable' names, got {name!r}")
+                nominal[name] = _positive(x, f"{here}.{name!r}")
+            values[key] = nominal
+    settings = LoopSettings(**values)
+    if settings.iterate and not settings.active:
+        raise ScenarioError(
+            f"{where}.iterate: iterating needs a solver; set solver = 'fixed-point' or 'newton'"
+        )
+    return settings
