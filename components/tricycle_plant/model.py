@@ -723,3 +723,113 @@ def outputs(state: list[float], p: PlantParameters) -> dict[str, float]:
         "beta_2": state[IB2],
         "beta_3": state[IB3],
     }
+
+
+# --------------------------------------------------------------------------------------------
+# Quasi-static armature (inductance neglected): the TricyclePlantQuasiStatic variant.
+#
+# With L = 0 the armature equation L i' = u - R i - ke omega becomes algebraic,
+# i = (u - ke omega) / R: the current follows the voltage within a communication point
+# (direct feedthrough u -> i) and is no longer a state. The current entries of the state
+# vector then hold the last quasi-static currents (for outputs and energy), never integrated.
+
+
+def quasi_static_currents(
+    state: list[float], u_drive: float, u_steer: float, p: PlantParameters
+) -> tuple[float, float]:
+    """Armature currents (i_drive, i_steer) [A] with the inductances neglected.
+
+    Args:
+        state: the state, 11 values in the order of :data:`STATE_NAMES` (SI units).
+        u_drive: armature voltage of the drive motor [V] (saturated here at voltage_limit).
+        u_steer: armature voltage of the steering motor [V] (saturated likewise).
+        p: the vehicle's :class:`PlantParameters` (inductances unused).
+    """
+    omega_d, omega_s = shaft_speeds(state[IALPHA], state[IV], state[IALPHA_DOT], p)
+    ud = saturate(u_drive, p.voltage_limit)
+    us = saturate(u_steer, p.voltage_limit)
+    return (
+        (ud - p.torque_constant_drive * omega_d) / p.resistance_drive,
+        (us - p.torque_constant_steer * omega_s) / p.resistance_steer,
+    )
+
+
+def with_quasi_static_currents(
+    state: list[float], u_drive: float, u_steer: float, p: PlantParameters
+) -> list[float]:
+    """A copy of ``state`` whose currents are :func:`quasi_static_currents`."""
+    out = list(state)
+    out[II_DRIVE], out[II_STEER] = quasi_static_currents(state, u_drive, u_steer, p)
+    return out
+
+
+def derivatives_quasi_static(
+    state: list[float],
+    u_drive: float,
+    u_steer: float,
+    p: PlantParameters,
+    c: DerivedConstants,
+    load_force: float = 0.0,
+) -> list[float]:
+    """Time derivative of the state with quasi-static currents (the current rates are 0).
+
+    Arguments as :func:`derivatives`.
+    """
+    d = derivatives(
+        with_quasi_static_currents(state, u_drive, u_steer, p), u_drive, u_steer, p, c, load_force
+    )
+    d[II_DRIVE] = d[II_STEER] = 0.0
+    return d
+
+
+def max_stable_substep_quasi_static(p: PlantParameters, c: DerivedConstants) -> float:
+    """Largest RK4 substep [s] without the electrical poles: as :func:`max_stable_substep`,
+    with the current <-> speed coupling replaced by the electrical damping kt ke / (R J)."""
+    j_drive = (c.m_rear + c.m_front) * p.wheel_radius**2 / p.gear_drive**2  # at the shaft
+    rates = [
+        math.sqrt(p.stop_stiffness / c.steer_inertia),
+        p.stop_damping / c.steer_inertia,
+        p.coulomb_steer * p.gear_steer**2 / (p.friction_smoothing * c.steer_inertia),
+        p.coulomb_drive * p.gear_drive**2 / (p.friction_smoothing * c.m_rear * p.wheel_radius**2),
+        p.rolling_resistance * (c.normal_rear + c.normal_front) / (p.rolling_smoothing * c.m_rear),
+        p.torque_constant_drive**2 / (p.resistance_drive * j_drive),
+        p.torque_constant_steer**2 * p.gear_steer**2 / (p.resistance_steer * c.steer_inertia),
+        p.viscous_steer * p.gear_steer**2 / c.steer_inertia,
+        p.viscous_drive / j_drive,
+    ]
+    return 0.25 / max(rates)
+
+
+def advance_quasi_static(
+    state: list[float],
+    u_drive: float,
+    u_steer: float,
+    step: float,
+    p: PlantParameters,
+    c: DerivedConstants,
+    max_substep: float | None = None,
+    load_force: float = 0.0,
+) -> list[float]:
+    """Integrate one communication step with quasi-static currents and the voltages held.
+
+    ``n = ceil(step / max_substep)`` classical RK4 substeps of
+    :func:`derivatives_quasi_static`; the returned state holds the quasi-static currents of
+    its end. Arguments as :func:`advance`.
+    """
+    h_max = max_substep if max_substep is not None else max_stable_substep_quasi_static(p, c)
+    n = max(1, math.ceil(step / h_max - 1e-9))
+    h = step / n
+    f = derivatives_quasi_static
+    for _ in range(n):
+        k1 = f(state, u_drive, u_steer, p, c, load_force)
+        s2 = [s + 0.5 * h * k for s, k in zip(state, k1, strict=True)]
+        k2 = f(s2, u_drive, u_steer, p, c, load_force)
+        s3 = [s + 0.5 * h * k for s, k in zip(state, k2, strict=True)]
+        k3 = f(s3, u_drive, u_steer, p, c, load_force)
+        s4 = [s + h * k for s, k in zip(state, k3, strict=True)]
+        k4 = f(s4, u_drive, u_steer, p, c, load_force)
+        state = [
+            s + h / 6.0 * (a + 2.0 * b + 2.0 * cc + d)
+            for s, a, b, cc, d in zip(state, k1, k2, k3, k4, strict=True)
+        ]
+    return with_quasi_static_currents(state, u_drive, u_steer, p)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import fields
+from dataclasses import fields, replace
 from typing import Any
 
 from ..fmi_support import ComponentSlave, Port
@@ -163,3 +163,73 @@ class TricyclePlant(ComponentSlave):
         self._c = model.derived_constants(self._p)
         self._h_sub = model.max_stable_substep(self._p, self._c)
         self._state = [float(s) for s in state["state"]]
+
+
+# The quasi-static variant: the same ports without the inductances, and the currents depend
+# directly on the voltages. A separate FMU rather than a parameter of TricyclePlant, because
+# a model description's dependencies are fixed: declaring u -> i feedthrough on the
+# inductive plant would be false for it and would reorder every existing scenario
+# (the plant would have to step after the motor control), while not declaring it on the
+# quasi-static one would hide a real algebraic loop from the master.
+_QS_DROPPED = ("inductance_drive", "inductance_steer")
+QUASI_STATIC_PORTS: tuple[Port, ...] = tuple(
+    replace(
+        port,
+        description=port.description + " (quasi-static: (u - ke omega) / R)",
+        depends_on=("u_drive",) if port.name == "i_drive" else ("u_steer",),
+    )
+    if port.name in ("i_drive", "i_steer")
+    else port
+    for port in PORTS
+    if port.name not in _QS_DROPPED
+)
+
+
+class TricyclePlantQuasiStatic(TricyclePlant):
+    """The tricycle with quasi-static armatures (inductance 0): i = (u - ke omega) / R."""
+
+    PORTS = QUASI_STATIC_PORTS
+    MODEL_DESCRIPTION = (
+        "Petrov (IECON'91) tricycle mobile robot with quasi-static armatures (inductance "
+        "neglected): the motor currents follow the voltages directly, i = (u - ke omega) / R"
+    )
+
+    def _params(self) -> model.PlantParameters:
+        # the inductances are not ports here; the model's defaults stand in (unused)
+        return model.PlantParameters(
+            **{
+                f.name: float(getattr(self, f.name, getattr(_DEFAULTS, f.name)))
+                for f in fields(model.PlantParameters)
+            }
+        )
+
+    def _setup(self) -> None:
+        super()._setup()
+        self._h_sub = model.max_stable_substep_quasi_static(self._p, self._c)
+
+    def _compute_outputs(self) -> dict[str, float]:
+        state = model.with_quasi_static_currents(self._state, self.u_drive, self.u_steer, self._p)
+        return model.outputs(state, self._p)
+
+    def _step(self, current_time: float, step_size: float) -> None:
+        substeps = step_size / self._h_sub
+        if not substeps <= MAX_SUBSTEPS:
+            raise ValueError(
+                f"TricyclePlantQuasiStatic: communication step size {step_size!r} s needs "
+                f"more than {MAX_SUBSTEPS} integrator substeps of {self._h_sub:.3g} s; use a "
+                "smaller step"
+            )
+        self._state = model.advance_quasi_static(
+            self._state,
+            self.u_drive,
+            self.u_steer,
+            step_size,
+            self._p,
+            self._c,
+            self._h_sub,
+            self.load_force,
+        )
+
+    def _restore_internal_state(self, state: dict[str, Any]) -> None:
+        super()._restore_internal_state(state)
+        self._h_sub = model.max_stable_substep_quasi_static(self._p, self._c)

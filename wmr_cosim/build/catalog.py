@@ -26,6 +26,9 @@ COMPONENTS: dict[str, tuple[str, str]] = {
     "PurePursuit": ("pure_pursuit", "PurePursuit"),
     "Stanley": ("stanley", "Stanley"),
     "PIMotorControl": ("pi_motor_control", "PIMotorControl"),
+    # the plant with quasi-static armatures (same package, another slave class)
+    "TricyclePlantQuasiStatic": ("tricycle_plant", "TricyclePlantQuasiStatic"),
+    "CurrentLimiter": ("current_limiter", "CurrentLimiter"),
 }
 
 # Other component sub-packages an FMU imports (relatively) and therefore bundles, inside its

@@ -31,8 +31,10 @@ under Jacobi it sees the values of t_n. Instances outside loops run exactly as i
 
 Solvers: ``"fixed-point"`` (``x <- x + w (G(x) - x)``, ``w = relaxation``, or adapted each
 iteration by Aitken's delta-squared rule) and ``"newton"`` (a finite-difference Jacobian of
-the same evaluations, one per unknown, kept while the residual at least halves per iteration
-and computed again otherwise). A loop through an instance with ``step_multiple > 1`` is
+the same evaluations, one per unknown, kept while the residual falls at least tenfold per iteration
+and computed again otherwise; each step is halved until the scaled residual decreases, up to
+12 times, so that a kink such as a limiter's knee does not throw the iteration off; a
+difference that sees no change is taken again on the other side, for a saturation's knee). A loop through an instance with ``step_multiple > 1`` is
 refused (its inputs are not set between its own points), and so is a coupled connection
 that is not Real. Every solve is logged (:data:`LOOP_COLUMNS`, ``loops.csv``).
 """
@@ -81,6 +83,7 @@ LOOP_COLUMNS = ("time", "loop", "iterations", "evaluations", "residual", "conver
 
 _MAX_SCHEDULE = 10_000  # as in FixedStep: the longest period of step multiples precomputed
 _FD_STEP = 1e-7  # relative finite-difference step of Newton's Jacobian (~ sqrt(eps))
+_MAX_HALVINGS = 12  # Newton's backtracking: at most 12 halvings of a step (to 1/4096)
 
 
 @dataclass(frozen=True)
@@ -257,6 +260,7 @@ class _LoopRun:
             (h.instance, h.instance.component, *h.instance.state_functions()) for h in hots
         ]
         self.held: list[Any] | None = None
+        self.last: np.ndarray | None = None  # the coupled values of the last point solve
 
 
 class LoopSolving(Algorithm):
@@ -324,21 +328,33 @@ class LoopSolving(Algorithm):
                     jac = np.empty((len(x), len(x)))
                     for j in range(len(x)):
                         d = _FD_STEP * max(nominal[j], abs(x[j]))
-                        xp = x.copy()
-                        xp[j] += d
-                        rp, _ = residual(xp)
-                        jac[:, j] = (rp - r) / d
+                        for step in (d, -d):
+                            xp = x.copy()
+                            xp[j] += step
+                            rp, _ = residual(xp)
+                            jac[:, j] = (rp - r) / step
+                            # only -1 on the diagonal: nothing downstream saw the change, as
+                            # at a saturation's knee; the other side may see it
+                            if np.count_nonzero(rp - r + (xp - x)):
+                                break
                 try:
                     dx = np.linalg.solve(jac, -r)
                 except np.linalg.LinAlgError:
                     dx = np.linalg.lstsq(jac, -r, rcond=None)[0]
-                x_new = x + dx
-                if not np.all(np.isfinite(x_new)):
+                if not np.all(np.isfinite(dx)):
                     break
-                r_new, err_new = residual(x_new)
+                # backtracking: halve the step until the scaled residual decreases (a kink
+                # such as a limiter's knee makes the full step overshoot onto another piece)
+                lam = 1.0
+                for _halving in range(_MAX_HALVINGS):
+                    x_new = x + lam * dx
+                    r_new, err_new = residual(x_new)
+                    if err_new < err or err_new <= tol:
+                        break
+                    lam *= 0.5
                 iterations += 1
-                if not err_new <= 0.5 * err:
-                    jac = None  # the chord step did not contract enough: a fresh Jacobian
+                if lam < 1.0 or not err_new <= 0.1 * err:
+                    jac = None  # the step did not contract enough: a fresh Jacobian
                 x, r, err = x_new, r_new, err_new
                 if err < best[0]:
                     best = (err, x.copy())
@@ -453,7 +469,11 @@ class LoopSolving(Algorithm):
                     get_outputs(hot, t, True)
                 return state[run.slots]
 
-            self._solve(run, t, evaluate, state[run.slots].copy())
+            # the solution of the previous point is the better first guess: the values the
+            # members hold now were read after the step, each from inputs of the other time
+            guess = state[run.slots].copy() if run.last is None else run.last
+            self._solve(run, t, evaluate, guess)
+            run.last = state[run.slots].copy()
             for hot in run.settle_all if initial else run.settle:
                 set_inputs(hot, t, state_c)
                 get_outputs(hot, t, True)

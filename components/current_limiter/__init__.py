@@ -1,0 +1,1 @@
+"""Current-limiting amplifier between the motor control and the plant (see README.md)."""
