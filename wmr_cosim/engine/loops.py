@@ -31,11 +31,13 @@ under Jacobi it sees the values of t_n. Instances outside loops run exactly as i
 
 Solvers: ``"fixed-point"`` (``x <- x + w (G(x) - x)``, ``w = relaxation``, or adapted each
 iteration by Aitken's delta-squared rule) and ``"newton"`` (a finite-difference Jacobian of
-the same evaluations, one per unknown, kept while the residual falls at least tenfold per iteration
-and computed again otherwise; each step is halved until the scaled residual decreases, up to
-12 times, so that a kink such as a limiter's knee does not throw the iteration off; a
-difference that sees no change is taken again on the other side, for a saturation's knee). A loop through an instance with ``step_multiple > 1`` is
-refused (its inputs are not set between its own points), and so is a coupled connection
+the same evaluations, one per unknown, kept while the residual falls at least tenfold per
+iteration and computed again otherwise; each step is halved until the scaled residual
+decreases, up to 12 times, so that a kink such as a limiter's knee does not throw the
+iteration off, and a difference that sees no change is taken again on the other side, for a
+saturation's knee). A point solve starts from the solution of the previous point. A loop
+through an instance with ``step_multiple > 1`` is refused (its inputs are not set between
+its own points), and so is a coupled connection
 that is not Real. Every solve is logged (:data:`LOOP_COLUMNS`, ``loops.csv``).
 """
 
