@@ -114,6 +114,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
     with sim:
         sim.check()
         order = sim.execution_order()
+        found = sim.found_loops() if hasattr(sim, "found_loops") else []
     print(f"scenario {scenario.name}: {scenario.description}")
     print(
         f"  time {scenario.start_time:g} .. {scenario.stop_time:g} s, base step "
@@ -131,6 +132,18 @@ def _cmd_info(args: argparse.Namespace) -> int:
     for target, source in scenario.sources.items():
         print(f"    {source!r} -> {target}")
     print(f"  execution order ({scenario.algorithm}): {' -> '.join(order)}")
+    if scenario.loops is not None and scenario.loops.active:
+        settings = scenario.loops
+        print(
+            f"  loops ([scenario.loops] solver {settings.solver}, tolerance "
+            f"{settings.tolerance:g}, max_iterations {settings.max_iterations}"
+            + (", iterate" if settings.iterate else "")
+            + "):"
+        )
+        for loop in found:
+            print(f"    {loop.describe(settings.solver)}")
+        if not found:
+            print("    none (no algebraic loop, and iterate is off)")
     return 0
 
 

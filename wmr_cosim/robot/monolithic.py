@@ -10,7 +10,11 @@ the coupling (sample-and-hold) error, which shrinks with the communication step.
 
 Supported wiring: the standard one of the paper's scenarios (a ``TricyclePlant``, a
 ``MotorControl`` and optionally a ``PathController`` connected port-by-name), with sources
-on the motor-control inputs.
+on the motor-control inputs; the plant may be the quasi-static ``TricyclePlantQuasiStatic``
+and a ``CurrentLimiter`` may sit between the motor control and the plant
+(``robot.roles.AMPLIFIER_WIRING``). With both, the amplifier and the plant's currents form an
+algebraic loop, solved here exactly at every evaluation of the right-hand side
+(:func:`amplifier_loop`: closed form, scipy's brentq where the plant's voltage clamp acts).
 """
 
 from __future__ import annotations
@@ -20,13 +24,17 @@ from dataclasses import fields
 
 import numpy as np
 from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
 
+from wmr_components.current_limiter import model as amp_model
+from wmr_components.current_limiter.slave import PORTS as AMP_PORTS
 from wmr_components.motor_control import model as motor_model
 from wmr_components.motor_control.slave import PORTS as MOTOR_PORTS
 from wmr_components.path_controller import model as path_model
 from wmr_components.path_controller.slave import PORTS as PATH_PORTS
 from wmr_components.tricycle_plant import model as plant_model
 from wmr_components.tricycle_plant.slave import PORTS as PLANT_PORTS
+from wmr_components.tricycle_plant.slave import QUASI_STATIC_PORTS
 from wmr_cosim.engine.results import Result
 from wmr_cosim.errors import ScenarioError
 from wmr_cosim.robot.roles import paper_roles, port_defaults
@@ -41,11 +49,58 @@ def _roles(scenario: Scenario) -> dict[str, str]:
     return roles
 
 
+def amplifier_loop(
+    command: float,
+    emf: float,
+    resistance: float,
+    limit: float,
+    gain: float,
+    voltage_limit: float,
+) -> tuple[float, float]:
+    """The exact solution (u, i) of the amplifier - quasi-static armature loop of one motor.
+
+    ``u = command - gain * excess(i, limit)`` (the CurrentLimiter) and
+    ``i = (clip(u, voltage_limit) - emf) / resistance`` (the quasi-static armature).
+
+    Args:
+        command: the commanded voltage [V].
+        emf: the back-EMF ke * omega [V].
+        resistance: the armature resistance [Ohm].
+        limit: the current limit [A].
+        gain: the amplifier's limiting gain [V/A].
+        voltage_limit: the plant's voltage clamp [V].
+    """
+    free = (motor_model.clip(command, voltage_limit) - emf) / resistance
+    if abs(free) <= limit:
+        return command, free
+    side = 1.0 if free > 0 else -1.0
+    current = (command - emf + gain * side * limit) / (resistance + gain)
+    u = emf + resistance * current
+    if abs(u) <= voltage_limit and abs(command) <= voltage_limit:
+        return u, current
+
+    # the clamp acts: u - command + gain * excess((clip(u) - emf) / R) is increasing in u
+    def residual(u: float) -> float:
+        i = (motor_model.clip(u, voltage_limit) - emf) / resistance
+        return u - amp_model.limited_voltage(command, i, limit, gain)
+
+    span = abs(command) + gain * (voltage_limit + abs(emf)) / resistance + limit + 1.0
+    u = brentq(residual, -span, span, xtol=1e-14, rtol=4 * np.finfo(float).eps)
+    return u, (motor_model.clip(u, voltage_limit) - emf) / resistance
+
+
 def run_monolithic(scenario: Scenario, rtol: float = 1e-10, atol: float = 1e-12) -> Result:
     """Integrate the scenario's system in one process; columns named like the co-simulation."""
     roles = _roles(scenario)
     inst = {role: scenario.instances[name] for role, name in roles.items()}
-    for role, ports in (("plant", PLANT_PORTS), ("motor", MOTOR_PORTS), ("path", PATH_PORTS)):
+    quasi_static = inst["plant"].kind == "TricyclePlantQuasiStatic"
+    plant_ports = QUASI_STATIC_PORTS if quasi_static else PLANT_PORTS
+    for role, ports in (
+        ("plant", plant_ports),
+        ("motor", MOTOR_PORTS),
+        ("path", PATH_PORTS),
+        ("amplifier", AMP_PORTS),
+    ):
         if role in inst:
             unknown = sorted(set(inst[role].parameters) - set(port_defaults(ports)))
             if unknown:
@@ -53,7 +108,16 @@ def run_monolithic(scenario: Scenario, rtol: float = 1e-10, atol: float = 1e-12)
                     f"monolithic reference: instance {roles[role]!r} has no variable "
                     f"{', '.join(unknown)}"
                 )
-    pp = {**port_defaults(PLANT_PORTS), **inst["plant"].parameters}
+    pp = {
+        **{
+            f.name: getattr(plant_model.PlantParameters(), f.name)
+            for f in fields(plant_model.PlantParameters)
+        },
+        **port_defaults(plant_ports),
+        **inst["plant"].parameters,
+    }
+    has_amp = "amplifier" in roles
+    ap = {**port_defaults(AMP_PORTS), **(inst["amplifier"].parameters if has_amp else {})}
     mp = {**port_defaults(MOTOR_PORTS), **inst["motor"].parameters}
     has_path = "path" in roles
     cp = {**port_defaults(PATH_PORTS), **(inst["path"].parameters if has_path else {})}
@@ -146,12 +210,55 @@ def run_monolithic(scenario: Scenario, rtol: float = 1e-10, atol: float = 1e-12)
             "u_s": u_s,
         }
 
-    def rhs(t: float, s):
-        ctl = controller(t, s)
+    def voltages(ctl: dict[str, float], plant_state: list[float]) -> dict[str, float]:
+        """The plant's voltages (and the amplifier's loop with the currents, if any)."""
         u_d = motor_model.clip(ctl["u_d"], u_max)
         u_s = motor_model.clip(ctl["u_s"], u_max)
+        out = {"cmd_d": u_d, "cmd_s": u_s, "u_d": u_d, "u_s": u_s}
+        if not has_amp:
+            return out
+        if not quasi_static:  # the current is a state: no loop
+            out["u_d"] = amp_model.limited_voltage(
+                u_d, plant_state[plant_model.II_DRIVE], ap["current_limit_drive"], ap["limit_gain"]
+            )
+            out["u_s"] = amp_model.limited_voltage(
+                u_s, plant_state[plant_model.II_STEER], ap["current_limit_steer"], ap["limit_gain"]
+            )
+            return out
+        omega_d, omega_s = plant_model.shaft_speeds(
+            plant_state[plant_model.IALPHA],
+            plant_state[plant_model.IV],
+            plant_state[plant_model.IALPHA_DOT],
+            p,
+        )
+        out["u_d"], _ = amplifier_loop(
+            u_d,
+            p.torque_constant_drive * omega_d,
+            p.resistance_drive,
+            ap["current_limit_drive"],
+            ap["limit_gain"],
+            p.voltage_limit,
+        )
+        out["u_s"], _ = amplifier_loop(
+            u_s,
+            p.torque_constant_steer * omega_s,
+            p.resistance_steer,
+            ap["current_limit_steer"],
+            ap["limit_gain"],
+            p.voltage_limit,
+        )
+        return out
+
+    plant_derivatives = (
+        plant_model.derivatives_quasi_static if quasi_static else plant_model.derivatives
+    )
+
+    def rhs(t: float, s):
+        ctl = controller(t, s)
         plant_state = list(s[:n_plant])
-        dx = plant_model.derivatives(plant_state, u_d, u_s, p, c)
+        volts = voltages(ctl, plant_state)
+        u_d, u_s = volts["u_d"], volts["u_s"]
+        dx = plant_derivatives(plant_state, u_d, u_s, p, c)
         alpha, v = plant_state[3], plant_state[4]
         # shaft accelerations, needed by the anti-windup limit
         ca = math.cos(alpha)
@@ -198,13 +305,21 @@ def run_monolithic(scenario: Scenario, rtol: float = 1e-10, atol: float = 1e-12)
         s = sol.y[:, k]
         plant_state = list(s[:n_plant])
         ctl = controller(t, s)
+        volts = voltages(ctl, plant_state)
+        if quasi_static:
+            plant_state = plant_model.with_quasi_static_currents(
+                plant_state, volts["u_d"], volts["u_s"], p
+            )
         row = {
             f"{roles['plant']}.{n}": val for n, val in plant_model.outputs(plant_state, p).items()
         }
+        if has_amp:
+            row[f"{roles['amplifier']}.u_drive"] = volts["u_d"]
+            row[f"{roles['amplifier']}.u_steer"] = volts["u_s"]
         row.update(
             {
-                f"{roles['motor']}.u_drive": motor_model.clip(ctl["u_d"], u_max),
-                f"{roles['motor']}.u_steer": motor_model.clip(ctl["u_s"], u_max),
+                f"{roles['motor']}.u_drive": volts["cmd_d"],
+                f"{roles['motor']}.u_steer": volts["cmd_s"],
                 f"{roles['motor']}.omega_drive_model": s[n_plant + 2],
                 f"{roles['motor']}.omega_steer_model": s[n_plant + 3],
                 f"{roles['motor']}.alpha_model": s[n_plant + 4],

@@ -17,10 +17,16 @@ from wmr_cosim.errors import ScenarioError, WmrCosimError
 from wmr_cosim.scenario import Scenario
 
 #: our component -> the part it plays in the loop
-ROLE_OF_COMPONENT = {"TricyclePlant": "plant", "MotorControl": "motor", "PathController": "path"}
+ROLE_OF_COMPONENT = {
+    "TricyclePlant": "plant",
+    "TricyclePlantQuasiStatic": "plant",
+    "MotorControl": "motor",
+    "PathController": "path",
+    "CurrentLimiter": "amplifier",
+}
 
 #: role -> the instance name the paper's scenarios use (a swapped-in FMU keeps it)
-CONVENTIONAL_NAMES = {"plant": "plant", "motor": "motor", "path": "path"}
+CONVENTIONAL_NAMES = {"plant": "plant", "motor": "motor", "path": "path", "amplifier": "amp"}
 
 #: (source role, output, target role, input) of the paper's loop
 STANDARD_WIRING = frozenset(
@@ -37,6 +43,23 @@ STANDARD_WIRING = frozenset(
         ("motor", "u_drive", "plant", "u_drive"),
         ("motor", "u_steer", "plant", "u_steer"),
     }
+)
+
+
+#: with a current-limiting amplifier between the motor control and the plant: these
+#: connections replace the motor control's voltages to the plant (scenarios/current_limit.toml)
+AMPLIFIER_WIRING = frozenset(
+    {
+        ("motor", "u_drive", "amplifier", "u_drive_cmd"),
+        ("motor", "u_steer", "amplifier", "u_steer_cmd"),
+        ("amplifier", "u_drive", "plant", "u_drive"),
+        ("amplifier", "u_steer", "plant", "u_steer"),
+        ("plant", "i_drive", "amplifier", "i_drive"),
+        ("plant", "i_steer", "amplifier", "i_steer"),
+    }
+)
+_DIRECT_VOLTAGES = frozenset(
+    {("motor", "u_drive", "plant", "u_drive"), ("motor", "u_steer", "plant", "u_steer")}
 )
 
 
@@ -73,6 +96,9 @@ def loop_roles(scenario: Scenario) -> Roles:
     plant = by_kind.get("plant", CONVENTIONAL_NAMES["plant"])
     feeds = {dst: src for src, dst in scenario.connections}
     fed_by = feeds.get(f"{plant}.u_drive")
+    feeder = scenario.instances.get(fed_by.partition(".")[0]) if fed_by else None
+    if feeder is not None and ROLE_OF_COMPONENT.get(feeder.kind or "") == "amplifier":
+        fed_by = feeds.get(f"{feeder.name}.u_drive_cmd")  # the motor control is behind it
     motor = (
         fed_by.partition(".")[0] if fed_by else by_kind.get("motor", CONVENTIONAL_NAMES["motor"])
     )
@@ -103,8 +129,8 @@ def paper_roles(
         role = ROLE_OF_COMPONENT.get(inst.kind or "")
         if role is None:
             raise error(
-                f"{who}: instance {inst.name!r} ({inst.fmu}) is not a TricyclePlant, "
-                "MotorControl or PathController; only the paper's loop of those is supported"
+                f"{who}: instance {inst.name!r} ({inst.fmu}) is not one of "
+                f"{', '.join(ROLE_OF_COMPONENT)}; only the paper's loop of those is supported"
             )
         if role in roles:
             raise error(f"{who}: two {inst.kind} instances")
@@ -115,7 +141,10 @@ def paper_roles(
         si, _, sv = src.partition(".")
         di, _, dv = dst.partition(".")
         wiring.add((name_to_role[si], sv, name_to_role[di], dv))
-    expected = {w for w in STANDARD_WIRING if w[0] in roles and w[2] in roles}
+    standard = STANDARD_WIRING
+    if "amplifier" in roles:
+        standard = (STANDARD_WIRING - _DIRECT_VOLTAGES) | AMPLIFIER_WIRING
+    expected = {w for w in standard if w[0] in roles and w[2] in roles}
     if wiring != expected:
         raise error(
             f"{who}: only the standard wiring is supported; it differs in "

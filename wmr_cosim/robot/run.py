@@ -366,12 +366,16 @@ def _check_monolithic(s: Scenario) -> None:
 
     from wmr_components.motor_control.slave import PORTS as MOTOR_PORTS
     from wmr_components.path_controller.slave import PORTS as PATH_PORTS
+    from wmr_components.current_limiter.slave import PORTS as AMP_PORTS
     from wmr_components.tricycle_plant.slave import PORTS as PLANT_PORTS
+    from wmr_components.tricycle_plant.slave import QUASI_STATIC_PORTS
 
     ports = {
         "TricyclePlant": PLANT_PORTS,
+        "TricyclePlantQuasiStatic": QUASI_STATIC_PORTS,
         "MotorControl": MOTOR_PORTS,
         "PathController": PATH_PORTS,
+        "CurrentLimiter": AMP_PORTS,
     }
     for inst in s.instances.values():
         if inst.component not in ports:
