@@ -1,92 +1,39 @@
-"""FMI plumbing shared by the three component slaves (written once).
+"""The FMI 2.0 binding of the components (pythonfmu): a thin base over :mod:`.component_core`.
 
-A component declares its ports as a table of :class:`Port` and implements three hooks:
-``_compute_outputs`` (outputs from state and current inputs), ``_step`` (advance the
-internal state) and ``_internal_state`` / ``_restore_internal_state`` (everything that is
-not a registered variable, as JSON-serialisable data). This base class then
-
-- registers every port with pythonfmu (causality, variability, description, start);
-- computes outputs lazily, so an output with direct feedthrough reflects inputs set at the
-  current communication point (FMI 2.0 allows get-after-set before the next doStep);
-- rejects NaN/infinite inputs and non-physical parameters with an exception whose message
-  names the variable (pythonfmu turns it into an fmi2Fatal status plus a log message), and
-  likewise an output that is not finite after a step (never handed on as NaN);
-- saves and restores the *whole* state (registered variables and internal state) for
-  fmi2GetFMUstate/SetFMUstate and their serialisation.
+Everything FMI-version-neutral (the ``Port`` table, lazy outputs, the checks, the fast
+get/set paths, state save/restore) is in ``component_core.py``; this module only registers
+the ports as pythonfmu variables and routes pythonfmu's callbacks to the core. The FMI 3.0
+binding is ``fmi3_support.py``; the FMI 3.0 build bundles a two-line ``fmi_support.py`` that
+re-exports it, so the component slave classes (``from ..fmi_support import ComponentSlave``)
+are written once for both editions.
 
 Units, min/max and output dependencies are not expressible through pythonfmu; the build
 (``wmr_cosim.build``) writes them into modelDescription.xml from the same ``Port`` table.
-
-This module is bundled into each FMU inside a package whose name is unique to that FMU (see
-``wmr_cosim.build``), so it only uses relative imports of its siblings.
 """
 
 from __future__ import annotations
 
-import contextlib
-import copy
 import ctypes
-import math
-import operator
 import sys
-from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any
 
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu import (
+    DefaultExperiment,
+    Fmi2Causality,
+    Fmi2Slave,
+    Fmi2Variability,
+    Integer,
+    Real,
+    String,
+)
 from pythonfmu.enums import Fmi2Initial
 
+from .component_core import _MAX_PLANS, ComponentCore, Port, _getter, _setter, port_table_markdown
 
-@dataclass(frozen=True)
-class Port:
-    """One FMI variable of a component.
+__all__ = ["ComponentSlave", "Port", "port_table_markdown", "_MAX_PLANS", "_getter", "_setter"]
 
-    ``depends_on`` (outputs only): the inputs with direct feedthrough to this output within a
-    communication point; ``()`` means none. ``string``: a String variable (parameters only,
-    e.g. a file name; ``start`` is then a str and the finiteness checks skip it).
-    """
-
-    name: str
-    causality: str  # "input", "output" or "parameter"
-    unit: str  # SI unit ("1" for dimensionless, "" for none)
-    description: str
-    start: float | str = 0.0
-    min: float | None = None
-    max: float | None = None
-    integer: bool = False
-    depends_on: tuple[str, ...] = ()
-    string: bool = False
-
-
-# value-reference lists memoized per instance by get_real/set_real
-_MAX_PLANS = 64
-
-
-def _setter(names: tuple[str, ...]) -> Callable[[Any, list[float]], None]:
-    """A function ``f(slave, values)`` that sets the attributes ``names`` from ``values``.
-
-    Generated as one unpacking assignment (``self.a, self.b, = values``, as dataclasses
-    generate their methods): 3 to 4 times cheaper than a loop of setattr calls, on the call
-    every host makes every step. ``names`` are our own ports' names, checked to be plain
-    identifiers.
-    """
-    if not all(name.isidentifier() and not name.startswith("__") for name in names):
-        raise ValueError(f"not attribute names: {names!r}")
-    targets = "".join(f"self.{name}, " for name in names)
-    namespace: dict[str, Any] = {}
-    exec(f"def set_values(self, values):\n    {targets}= values\n", namespace)  # noqa: S102
-    return namespace["set_values"]
-
-
-def _getter(names: tuple[str, ...]) -> Callable[[dict[str, float]], list[float]]:
-    """A function from the output cache to the values of ``names``, as a list."""
-    if len(names) == 1:
-        name = names[0]
-        return lambda cache: [cache[name]]
-    pick = operator.itemgetter(*names)
-    return lambda cache: list(pick(cache))
-
+FMI_VERSION = "2.0"
 
 _CAUSALITY = {
     "input": Fmi2Causality.input,
@@ -116,52 +63,14 @@ def _compensate_pythonfmu_decref(resources: str | None) -> None:
         ctypes.pythonapi.Py_IncRef(ctypes.py_object(module.__dict__))
 
 
-class ComponentSlave(Fmi2Slave):
-    """Base class of the project's pythonfmu slaves."""
-
-    PORTS: ClassVar[tuple[Port, ...]] = ()
-    # description and default experiment are applied per instance, since the pythonfmu
-    # base __init__ resets them
-    MODEL_DESCRIPTION: ClassVar[str] = ""
-    DEFAULT_STOP_TIME: ClassVar[float] = 1.0
-    DEFAULT_STEP: ClassVar[float] = 1e-3
+class ComponentSlave(ComponentCore, Fmi2Slave):
+    """Base class of the project's pythonfmu (FMI 2.0) slaves."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         _compensate_pythonfmu_decref(self.resources)
-        from pythonfmu import DefaultExperiment
+        self._init_component(DefaultExperiment)
 
-        self.author = "wmr-cosim"
-        self.description = self.MODEL_DESCRIPTION
-        self.license = "MIT"
-        self.default_experiment = DefaultExperiment(
-            start_time=0.0, stop_time=self.DEFAULT_STOP_TIME, step_size=self.DEFAULT_STEP
-        )
-        self._inputs = tuple(p.name for p in self.PORTS if p.causality == "input")
-        self._parameters = tuple(p.name for p in self.PORTS if p.causality == "parameter")
-        self._output_cache: dict[str, float] | None = None
-        self._initialized = False
-        for port in self.PORTS:
-            if port.causality != "output":
-                object.__setattr__(self, port.name, int(port.start) if port.integer else port.start)
-            self._register(port)
-        # value reference -> name of every Real variable, and which of them are outputs: the
-        # fast paths of get_real/set_real below (the hot FMI calls) use these
-        self._real_names = {vr: v.name for vr, v in self.vars.items() if isinstance(v, Real)}
-        self._real_outputs = frozenset(
-            vr
-            for vr, v in self.vars.items()
-            if isinstance(v, Real) and v.causality == Fmi2Causality.output
-        )
-        self._real_settable = frozenset(self._real_names) - self._real_outputs
-        self._get_plans: dict[tuple[int, ...], Any] = {}
-        self._set_plans: dict[tuple[int, ...], Any] = {}
-        self._last_get: tuple[list[int] | None, Any] = (None, False)
-        self._last_set: tuple[list[int] | None, Any] = (None, False)
-        # every component's state follows from its parameters' start values
-        self._setup()
-
-    # -- registration -------------------------------------------------------------------
     def _register(self, port: Port) -> None:
         kind = String if port.string else (Integer if port.integer else Real)
         if port.causality == "output":
@@ -187,11 +96,6 @@ class ComponentSlave(Fmi2Slave):
                 else Fmi2Variability.continuous
             )
         )
-
-        def setter(value: Any, name: str = port.name) -> None:
-            object.__setattr__(self, name, value)
-            self._output_cache = None  # outputs may depend directly on this value
-
         self.register_variable(
             kind(
                 port.name,
@@ -201,185 +105,19 @@ class ComponentSlave(Fmi2Slave):
                 description=port.description,
                 start=port.start,
                 getter=lambda name=port.name: getattr(self, name),
-                setter=setter,
+                setter=lambda value, name=port.name: self._set_port(name, value),
             )
         )
 
-    # Fast paths of the two calls a master makes every step (pythonfmu's generic versions
-    # check each variable's type and call a getter/setter closure per value). Anything not a
-    # plain Real goes to the generic version, which raises pythonfmu's usual TypeError.
+    # pythonfmu's names of the hot calls
     def get_real(self, vrs: list[int]) -> list[float]:
-        # A host asks for the same few value-reference lists every step: each list is
-        # classified once (a plan: an itemgetter over the output cache, or False for lists
-        # that are not all Real outputs). The list of the previous call is checked first;
-        # comparing two short lists is cheaper than hashing one.
-        if vrs == self._last_get[0]:
-            getter = self._last_get[1]
-        else:
-            key = tuple(vrs)
-            getter = self._get_plans.get(key)
-            if getter is None:
-                getter = self._plan(self._get_plans, key, self._real_outputs, _getter)
-            self._last_get = (list(vrs), getter)
-        if getter is False:  # inputs/parameters too, or unknown references
-            return self._get_real_mixed(vrs)
-        cache = self._output_cache
-        return getter(cache if cache is not None else self._outputs_now())
+        return self._get_floats(vrs)
 
     def set_real(self, vrs: list[int], values: list[float]) -> None:
-        if vrs == self._last_set[0]:
-            setter = self._last_set[1]
-        else:
-            key = tuple(vrs)
-            setter = self._set_plans.get(key)
-            if setter is None:
-                setter = self._plan(self._set_plans, key, self._real_settable, _setter)
-            self._last_set = (list(vrs), setter)
-        if setter is False or len(values) != len(vrs):
-            super().set_real(vrs, values)  # the generic path rejects or routes them
-            return
-        setter(self, values)
-        self._output_cache = None  # outputs may depend directly on these values
+        self._set_floats(vrs, values)
 
-    def _plan(
-        self,
-        plans: dict[tuple[int, ...], Any],
-        key: tuple[int, ...],
-        allowed: frozenset[int],
-        make: Callable[[tuple[str, ...]], Any],
-    ) -> Any:
-        """``make(names)`` for the list ``key`` if all its references are in ``allowed``,
-        else False; memoized in ``plans``."""
-        plan = (
-            make(tuple(self._real_names[vr] for vr in key))
-            if key and all(vr in allowed for vr in key)
-            else False
-        )
-        if len(plans) < _MAX_PLANS:  # a host that varies its lists must not grow this forever
-            plans[key] = plan
-        return plan
+    def _generic_get_floats(self, vrs: list[int]) -> list[float]:
+        return Fmi2Slave.get_real(self, vrs)
 
-    def _get_real_mixed(self, vrs: list[int]) -> list[float]:
-        names, outputs = self._real_names, self._real_outputs
-        try:
-            return [
-                float(self._output(names[vr]) if vr in outputs else getattr(self, names[vr]))
-                for vr in vrs
-            ]
-        except KeyError:
-            return super().get_real(vrs)  # raises pythonfmu's error for an unknown reference
-
-    def _outputs_now(self) -> dict[str, float]:
-        """The output cache, computed from the current state and inputs if stale."""
-        if self._output_cache is None:
-            if not self._initialized:
-                # initialization mode: outputs follow the start values and parameters set so
-                # far (hosts such as libcosim propagate values in this mode)
-                # a half-set parameter combination may not check yet; it is checked on exit
-                with contextlib.suppress(ValueError):
-                    self._setup()
-            self._output_cache = self._compute_outputs()
-        return self._output_cache
-
-    def _output(self, name: str) -> float:
-        cache = self._output_cache
-        return (cache if cache is not None else self._outputs_now())[name]
-
-    # -- parameter checks shared by the components -------------------------------------------
-    def _require_positive(self, *names: str) -> None:
-        """Raise ValueError naming the first of these parameters that is not > 0."""
-        for name in names:
-            value = getattr(self, name)
-            if not value > 0.0:
-                raise ValueError(f"{self.modelName}: parameter {name} = {value!r}: must be > 0")
-
-    def _require_nonnegative(self, *names: str) -> None:
-        """Raise ValueError naming the first of these parameters that is not >= 0."""
-        for name in names:
-            value = getattr(self, name)
-            if not value >= 0.0:
-                raise ValueError(f"{self.modelName}: parameter {name} = {value!r}: must be >= 0")
-
-    def _require_choice(self, name: str, choices: tuple[int, ...] = (0, 1)) -> None:
-        """Raise ValueError unless the (integer) parameter is one of ``choices``."""
-        value = getattr(self, name)
-        if value not in choices:
-            allowed = " or ".join(str(c) for c in choices)
-            raise ValueError(f"{self.modelName}: parameter {name} = {value!r}: must be {allowed}")
-
-    # -- hooks for the components ---------------------------------------------------------
-    def _setup(self) -> None:
-        """Check parameters and (re)build the internal state from them."""
-        raise NotImplementedError
-
-    def _compute_outputs(self) -> dict[str, float]:
-        raise NotImplementedError
-
-    def _step(self, current_time: float, step_size: float) -> None:
-        raise NotImplementedError
-
-    def _internal_state(self) -> dict[str, Any]:
-        raise NotImplementedError
-
-    def _restore_internal_state(self, state: dict[str, Any]) -> None:
-        raise NotImplementedError
-
-    # -- FMI callbacks ------------------------------------------------------------------
-    def exit_initialization_mode(self) -> None:
-        self._check_finite(self._parameters + self._inputs)
-        self._setup()
-        self._initialized = True
-        self._output_cache = None
-
-    def do_step(self, current_time: float, step_size: float) -> bool:
-        if not self._initialized:  # a host that skipped initialization mode
-            self.exit_initialization_mode()
-        if not (step_size > 0.0 and math.isfinite(step_size)):
-            raise ValueError(f"communication step size {step_size!r}: must be > 0 and finite")
-        self._check_finite(self._inputs)
-        self._step(current_time, step_size)
-        # Outputs are computed here once (the getters then use the cache) and checked: a state
-        # that overflowed is reported, naming the output, instead of handed on as NaN.
-        self._output_cache = outputs = self._compute_outputs()
-        for name, value in outputs.items():
-            if not math.isfinite(value):
-                self._output_cache = None
-                raise ValueError(
-                    f"{self.modelName}: output {name} = {value!r} is not finite after the step "
-                    f"from t = {current_time!r} s (step size {step_size!r} s)"
-                )
-        return True
-
-    def _check_finite(self, names: tuple[str, ...]) -> None:
-        for name in names:
-            value = getattr(self, name)
-            if not isinstance(value, str) and not math.isfinite(value):
-                raise ValueError(f"{self.modelName}: variable {name} = {value!r} is not finite")
-
-    # Whole-state save/restore: registered inputs/parameters plus the internal state. The
-    # copies keep a saved state independent of the running instance.
-    def _get_fmu_state(self) -> dict[str, Any]:
-        return copy.deepcopy(
-            {
-                "variables": {n: getattr(self, n) for n in self._inputs + self._parameters},
-                "initialized": self._initialized,
-                "internal": self._internal_state(),
-            }
-        )
-
-    def _set_fmu_state(self, state: dict[str, Any]) -> None:
-        state = copy.deepcopy(state)
-        for name, value in state["variables"].items():
-            object.__setattr__(self, name, value)
-        self._initialized = state["initialized"]
-        self._restore_internal_state(state["internal"])
-        self._output_cache = None
-
-
-def port_table_markdown(ports: tuple[Port, ...]) -> str:
-    """The port table as Markdown (used to check the component readmes)."""
-    rows = ["| name | causality | unit | start | description |", "|---|---|---|---|---|"]
-    for p in ports:
-        start = "" if p.causality == "output" else repr(p.start)
-        rows.append(f"| `{p.name}` | {p.causality} | {p.unit} | {start} | {p.description} |")
-    return "\n".join(rows)
+    def _generic_set_floats(self, vrs: list[int], values: list[float]) -> None:
+        Fmi2Slave.set_real(self, vrs, values)

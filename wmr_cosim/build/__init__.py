@@ -94,7 +94,7 @@ def fmu_path(
 
 def _sources(model_name: str) -> list[Path]:
     package = COMPONENTS[model_name][0]
-    files = [COMPONENTS_DIR / "__init__.py", COMPONENTS_DIR / "fmi_support.py"]
+    files = [COMPONENTS_DIR / n for n in ("__init__.py", "component_core.py", "fmi_support.py")]
     for sub in (package, *SHARED_PACKAGES.get(model_name, ())):
         files += sorted((COMPONENTS_DIR / sub).glob("*.py"))
     return files
@@ -112,7 +112,9 @@ def source_hash(model_name: str, extra: Iterable[Path] = ()) -> str:
     digest = hashlib.sha256()
     digest.update(pythonfmu.__version__.encode())
     here = Path(__file__).resolve().parent
-    builders = [here / "__init__.py", here / "python_fmi2.py", here / "model_description.py"]
+    builders = [
+        here / n for n in ("__init__.py", "python_fmi2.py", "model_description.py", "bundle.py")
+    ]
     for path in [*_sources(model_name), *builders, *extra]:
         digest.update(path.name.encode())
         digest.update(path.read_bytes())
