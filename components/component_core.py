@@ -43,7 +43,7 @@ class Port:
     """
 
     name: str
-    causality: str  # "input", "output" or "parameter"
+    causality: str  # "input", "output", "parameter"; "local" for Model Exchange's extras
     unit: str  # SI unit ("1" for dimensionless, "" for none)
     description: str
     start: float | str = 0.0
@@ -97,6 +97,11 @@ class ComponentCore:
     MODEL_DESCRIPTION: ClassVar[str] = ""
     DEFAULT_STOP_TIME: ClassVar[float] = 1.0
     DEFAULT_STEP: ClassVar[float] = 1e-3
+    # Model Exchange (a component with continuous states, FMI 3.0 edition): the output ports
+    # that are its continuous states (in the order of _continuous_states), and local
+    # variables whose zero crossings are its state events (values from _event_indicators)
+    CONTINUOUS_STATES: ClassVar[tuple[str, ...]] = ()
+    EVENT_INDICATORS: ClassVar[tuple[Port, ...]] = ()
 
     # provided by the library base classes (pythonfmu's Fmi2Slave, pythonfmu3's Fmi3Slave)
     vars: Any
@@ -268,6 +273,23 @@ class ComponentCore:
 
     def _restore_internal_state(self, state: dict[str, Any]) -> None:
         raise NotImplementedError
+
+    # Model Exchange hooks (only for components with CONTINUOUS_STATES)
+    def _continuous_states(self) -> list[float]:
+        raise NotImplementedError
+
+    def _set_continuous_states(self, values: list[float]) -> None:
+        raise NotImplementedError
+
+    def _state_derivatives(self) -> list[float]:
+        """Time derivatives of the continuous states at the current state, inputs and mode."""
+        raise NotImplementedError
+
+    def _event_indicators(self) -> list[float]:
+        return []
+
+    def _update_discrete_states(self) -> None:
+        """At an event: update the modes the right-hand side holds between events."""
 
     # -- FMI callbacks (the same in both FMI versions) --------------------------------------
     def exit_initialization_mode(self) -> None:

@@ -260,21 +260,73 @@ def saturate(u: float, limit: float) -> float:
     return limit if u > limit else (-limit if u < -limit else u)
 
 
-def stop_torque(alpha: float, alpha_dot: float, p: PlantParameters) -> float:
+def stop_torque(
+    alpha: float, alpha_dot: float, p: PlantParameters, contact: int | None = None
+) -> float:
     """Torque of the steering end stops on the steering axis [N m] (spring-damper in contact).
+
+    The torque jumps by ``stop_damping * alpha_dot`` when the wheel reaches a stop, a
+    discontinuity a fixed-step integrator straddles. An integrator that locates the contact
+    (the Model Exchange edition, through :func:`stop_event_indicators`) passes the contact
+    ``mode`` it holds between events: the right-hand side is then smooth between events.
 
     Args:
         alpha: steering angle [rad]; the stops act beyond +-``p.steer_limit``.
         alpha_dot: steering rate [rad/s].
         p: the vehicle's :class:`PlantParameters`.
+        contact: None (decide from ``alpha``: the co-simulation integrator), or a contact
+            mode held between events: +1 at the upper stop, -1 at the lower, 0 free (the
+            spring then extends smoothly past the contact point, as an event locator needs).
     """
-    over = abs(alpha) - p.steer_limit
-    if over <= 0.0:
+    if contact is None:
+        over = abs(alpha) - p.steer_limit
+        if over <= 0.0:
+            return 0.0
+        side = 1.0 if alpha > 0.0 else -1.0
+    elif contact == 0:
         return 0.0
-    side = 1.0 if alpha > 0.0 else -1.0
+    else:
+        side = 1.0 if contact > 0 else -1.0
+        over = side * alpha - p.steer_limit
     torque = -side * p.stop_stiffness * over - p.stop_damping * alpha_dot
     # a stop pushes, it never pulls the wheel into the stop
     return min(torque, 0.0) if side > 0.0 else max(torque, 0.0)
+
+
+# How close to a stop (rad) the steering counts as touching it when moving into it: an event
+# locator reports the contact within its root tolerance, on either side of the stop.
+CONTACT_TOLERANCE = 1e-8
+
+
+def stop_contact(alpha: float, alpha_dot: float, p: PlantParameters) -> int:
+    """The end-stop contact mode at a state: +1 upper stop, -1 lower stop, 0 free.
+
+    Beyond a stop is contact; within :data:`CONTACT_TOLERANCE` of it, contact if the steering
+    moves into the stop (so that a contact located a hair early still starts it).
+
+    Args:
+        alpha: steering angle [rad].
+        alpha_dot: steering rate [rad/s].
+        p: the vehicle's :class:`PlantParameters`.
+    """
+    for side in (1, -1):
+        over = side * alpha - p.steer_limit
+        if over > 0.0 or (over > -CONTACT_TOLERANCE and side * alpha_dot > 0.0):
+            return side
+    return 0
+
+
+def stop_event_indicators(alpha: float, p: PlantParameters) -> tuple[float, float]:
+    """Event indicators of the end stops [rad]: zero when the steering touches one.
+
+    (steer_limit - alpha, alpha + steer_limit): both positive between the stops, the first
+    crosses zero at the upper stop, the second at the lower.
+
+    Args:
+        alpha: steering angle [rad].
+        p: the vehicle's :class:`PlantParameters`.
+    """
+    return p.steer_limit - alpha, alpha + p.steer_limit
 
 
 def generalized_forces(
@@ -284,6 +336,7 @@ def generalized_forces(
     p: PlantParameters,
     c: DerivedConstants,
     load_force: float = 0.0,
+    contact: int | None = None,
 ) -> tuple[float, float]:
     """Generalized active forces (Q1 [N] along v, Q2 [N m] on alpha) for saturated voltages.
 
@@ -300,6 +353,7 @@ def generalized_forces(
         p: the vehicle's :class:`PlantParameters`.
         c: its lumped constants, :func:`derived_constants` of ``p``.
         load_force: resistive force at R [N] (>= 0 opposes the motion; default 0).
+        contact: the end-stop contact mode (:func:`stop_torque`; None: from alpha).
     """
     alpha, v, alpha_dot = state[IALPHA], state[IV], state[IALPHA_DOT]
     omega_d, omega_s = shaft_speeds(alpha, v, alpha_dot, p)
@@ -323,7 +377,7 @@ def generalized_forces(
     q1 -= rolling * math.tanh(v / p.rolling_smoothing)
     if load_force:
         q1 -= load_force * math.tanh(v / p.rolling_smoothing)
-    q2 = torque_s * p.gear_steer + stop_torque(alpha, alpha_dot, p)
+    q2 = torque_s * p.gear_steer + stop_torque(alpha, alpha_dot, p, contact)
     return q1, q2
 
 
@@ -334,6 +388,7 @@ def derivatives(
     p: PlantParameters,
     c: DerivedConstants,
     load_force: float = 0.0,
+    contact: int | None = None,
 ) -> list[float]:
     """Time derivative of the state for armature voltages (u_drive, u_steer) [V].
 
@@ -346,6 +401,7 @@ def derivatives(
         p: the vehicle's :class:`PlantParameters`.
         c: its lumped constants, :func:`derived_constants` of ``p``.
         load_force: resistive force at R [N] (:func:`generalized_forces`).
+        contact: the end-stop contact mode (:func:`stop_torque`; None: from alpha).
 
     Returns:
         The 11 derivatives, in the order of the state.
@@ -360,7 +416,7 @@ def derivatives(
 
     m11, m12, m22 = mass_matrix(alpha, p, c)
     c1, c2 = coriolis(alpha, v, alpha_dot, p, c)
-    q1, q2 = generalized_forces(state, ud, us, p, c, load_force)
+    q1, q2 = generalized_forces(state, ud, us, p, c, load_force, contact)
     r1, r2 = q1 - c1, q2 - c2
     det = m11 * m22 - m12 * m12
     v_dot = (m22 * r1 - m12 * r2) / det

@@ -100,10 +100,25 @@ PORTS: tuple[Port, ...] = (
 )
 
 
+# Model Exchange (the FMI 3.0 edition): the event indicators of the end stops
+EVENT_INDICATORS: tuple[Port, ...] = (
+    Port("stop_gap_upper", "local", "rad", "steer_limit - alpha: crosses 0 at the upper stop"),
+    Port("stop_gap_lower", "local", "rad", "alpha + steer_limit: crosses 0 at the lower stop"),
+)
+
+
 class TricyclePlant(ComponentSlave):
-    """Nonholonomic tricycle with drive and steering DC motors; armature voltages in."""
+    """Nonholonomic tricycle with drive and steering DC motors; armature voltages in.
+
+    Co-simulation integrates ``model.derivatives`` with ``model.advance``; Model Exchange
+    (FMI 3.0 edition) hands the same ``model.derivatives`` to the importer's solver, with the
+    end-stop contact held as a mode between the events its indicators locate.
+    """
 
     PORTS = PORTS
+    # the continuous states of Model Exchange: output ports, in the order of model.STATE_NAMES
+    CONTINUOUS_STATES = model.STATE_NAMES
+    EVENT_INDICATORS = EVENT_INDICATORS
     MODEL_DESCRIPTION = (
         "Petrov (IECON'91) tricycle mobile robot: Kane/Boltzmann-Hamel dynamics in (v, "
         "alpha_dot) with two DC motors, friction, rolling resistance and steering end stops"
@@ -130,6 +145,7 @@ class TricyclePlant(ComponentSlave):
         self._state = model.initial_state(
             params, self.x0, self.y0, self.theta0, self.alpha0, self.v0
         )
+        self._contact = model.stop_contact(self._state[model.IALPHA], 0.0, params)
 
     def _compute_outputs(self) -> dict[str, float]:
         return model.outputs(self._state, self._p)
@@ -154,8 +170,34 @@ class TricyclePlant(ComponentSlave):
             self.load_force,
         )
 
+    # -- Model Exchange hooks (used by the FMI 3.0 edition's ModelExchange support) ----------
+    def _continuous_states(self) -> list[float]:
+        return list(self._state)
+
+    def _set_continuous_states(self, values: list[float]) -> None:
+        self._state = [float(v) for v in values]
+
+    def _state_derivatives(self) -> list[float]:
+        return model.derivatives(
+            self._state,
+            self.u_drive,
+            self.u_steer,
+            self._p,
+            self._c,
+            self.load_force,
+            self._contact,
+        )
+
+    def _event_indicators(self) -> list[float]:
+        return list(model.stop_event_indicators(self._state[model.IALPHA], self._p))
+
+    def _update_discrete_states(self) -> None:
+        """At an event: the contact mode from the located state."""
+        s = self._state
+        self._contact = model.stop_contact(s[model.IALPHA], s[model.IALPHA_DOT], self._p)
+
     def _internal_state(self) -> dict[str, Any]:
-        return {"state": list(self._state)}
+        return {"state": list(self._state), "contact": self._contact}
 
     def _restore_internal_state(self, state: dict[str, Any]) -> None:
         # parameters were restored first, so the derived constants follow them
@@ -163,3 +205,4 @@ class TricyclePlant(ComponentSlave):
         self._c = model.derived_constants(self._p)
         self._h_sub = model.max_stable_substep(self._p, self._c)
         self._state = [float(s) for s in state["state"]]
+        self._contact = int(state["contact"])
