@@ -14,10 +14,21 @@ import pytest
 
 @pytest.fixture(scope="session")
 def built_fmus() -> dict[str, Path]:
-    """The three component FMUs, (re)built if their sources changed: model name -> path."""
+    """The component FMUs (FMI 2.0 edition), (re)built if their sources changed: model name ->
+    path."""
     from wmr_cosim import build
 
-    reports = build.build(log=None)
+    reports = build.build(log=None, editions=[build.PRIMARY_EDITION])
+    return {r.model_name: Path(r.path) for r in reports}
+
+
+@pytest.fixture(scope="session")
+def built_fmus3() -> dict[str, Path]:
+    """The FMI 3.0 edition of the component FMUs (pythonfmu3), (re)built if their sources
+    changed: model name -> path."""
+    from wmr_cosim import build
+
+    reports = build.build(log=None, editions=[("python", "3.0")])
     return {r.model_name: Path(r.path) for r in reports}
 
 

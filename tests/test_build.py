@@ -9,10 +9,16 @@ from wmr_cosim import build
 
 
 def test_build_is_incremental(tmp_path):
+    # every edition of the registry: FMI 2.0 (pythonfmu) and FMI 3.0 (pythonfmu3)
     first = build.build(["PathController"], dest=tmp_path, log=None)
-    assert [r.rebuilt for r in first] == [True]
+    assert [r.rebuilt for r in first] == [True, True]
+    assert [r.path for r in first] == [
+        build.fmu_path("PathController", tmp_path),
+        build.fmu_path("PathController", tmp_path, "python", "3.0"),
+    ]
+    assert first[1].path == tmp_path / "fmi3" / "PathController.fmu"
     second = build.build(["PathController"], dest=tmp_path, log=None)
-    assert [r.rebuilt for r in second] == [False]
+    assert [r.rebuilt for r in second] == [False, False]
     assert not build.is_stale("PathController", tmp_path)
 
 
@@ -26,7 +32,8 @@ def test_changed_stamp_means_stale(tmp_path):
         for name, data in entries.items():
             zf.writestr(name, data)
     assert build.is_stale("PathController", tmp_path)
-    assert build.build(["PathController"], dest=tmp_path, log=None)[0].rebuilt
+    again = build.build(["PathController"], dest=tmp_path, log=None)
+    assert [r.rebuilt for r in again] == [True, False]  # only the edition whose stamp changed
 
 
 def test_model_description_carries_units_and_dependencies(built_fmus):

@@ -1,8 +1,9 @@
 """FMI 3.0 model descriptions from the components' ``Port`` tables (pythonfmu3's XML, completed).
 
 pythonfmu3 0.3.4 writes units on the variables but no UnitDefinitions, no min/max, no
-output dependencies, and a ``canHandleVariableCommunicationStepSize`` flag copied from
-another option (``fmi3slave.py``, ``to_xml``: it uses the last common option's value). This
+output dependencies, start values rounded to 16 significant digits, and a
+``canHandleVariableCommunicationStepSize`` flag copied from another option
+(``fmi3slave.py``, ``to_xml``: it uses the last common option's value). This
 completes its ``modelDescription.xml`` from the same ``Port`` tables the slave registers its
 variables from (as :mod:`wmr_cosim.build.model_description` does for FMI 2.0), with the
 dependencies of Model Exchange's derivatives and event indicators passed in by the builder.
@@ -72,6 +73,9 @@ def finish_model_description3(
         port = by_name.get(name)
         if port is None:
             continue
+        if var.get("start") is not None and not port.string:
+            # pythonfmu3 writes 16 significant digits; 17 (repr) give the value back exactly
+            var.set("start", str(int(port.start)) if port.integer else repr(float(port.start)))
         for bound in ("min", "max"):
             value = getattr(port, bound)
             if value is not None:
