@@ -32,6 +32,13 @@ def built_fmus3() -> dict[str, Path]:
     return {r.model_name: Path(r.path) for r in reports}
 
 
+@pytest.fixture(params=["2.0", "3.0"], ids=["fmi2", "fmi3"])
+def edition_fmus(request: pytest.FixtureRequest) -> dict[str, Path]:
+    """The component FMUs of each FMI edition in turn (for tests cheap enough to run on
+    both): model name -> path."""
+    return request.getfixturevalue("built_fmus" if request.param == "2.0" else "built_fmus3")
+
+
 # --- closed loop of the three slave classes in plain Python ------------------------------
 
 PLANT_OUTPUTS = (

@@ -206,10 +206,10 @@ def _simulate(path: str, kwargs: dict):
     return fmpy.simulate_fmu(path, **kwargs)
 
 
-def test_plant_alone_speeds_up_under_constant_voltage(built_fmus):
+def test_plant_alone_speeds_up_under_constant_voltage(edition_fmus):
     res = isolated(
         _simulate,
-        str(built_fmus["TricyclePlant"]),
+        str(edition_fmus["TricyclePlant"]),
         {
             "start_values": {"u_drive": 5.0},
             "stop_time": 1.0,
@@ -234,7 +234,7 @@ def test_plant_alone_speeds_up_under_constant_voltage(built_fmus):
     assert np.max(np.abs(v - np.array(expected))) <= 1e-12
 
 
-def test_path_controller_alone_with_input_signals(built_fmus):
+def test_path_controller_alone_with_input_signals(edition_fmus):
     t = np.arange(201) * 0.01
     names = ("x", "y", "theta", "v")
     signals = np.zeros(len(t), dtype=[("time", float)] + [(n, float) for n in names])
@@ -246,7 +246,7 @@ def test_path_controller_alone_with_input_signals(built_fmus):
     k = 1.5
     res = isolated(
         _simulate,
-        str(built_fmus["PathController"]),
+        str(edition_fmus["PathController"]),
         {
             "start_values": {"k": k},
             "input": signals,
@@ -268,12 +268,12 @@ def test_path_controller_alone_with_input_signals(built_fmus):
     assert np.any(res["v"] < 0.05)  # ... and the guard was active for a while
 
 
-def test_motor_control_alone_with_constant_inputs(built_fmus):
+def test_motor_control_alone_with_constant_inputs(edition_fmus):
     """Constant measurements, no plant: eq. (7) integrates a constant error into a ramp."""
     v_ref, alpha, alpha_ref = 1e-4, 0.2, 0.2005
     res = isolated(
         _simulate,
-        str(built_fmus["MotorControl"]),
+        str(edition_fmus["MotorControl"]),
         {
             "start_values": {"v_ref": v_ref, "alpha": alpha, "alpha_ref": alpha_ref},
             "stop_time": 1.0,

@@ -184,10 +184,10 @@ def test_bad_parameters_are_named(parameters, message):
         make_slave(PIMotorControl, parameters)
 
 
-def test_fmu_validates_and_runs_alone(built_fmus):
+def test_fmu_validates_and_runs_alone(edition_fmus):
     from fmpy.validation import validate_fmu
 
-    path = str(built_fmus["PIMotorControl"])
+    path = str(edition_fmus["PIMotorControl"])
     assert validate_fmu(path) == []
     inputs = {"v_ref": 0.167, "omega_drive": 2.75}
     out = isolated(fmu_child, path, {"gain_mode": 1, "ki_drive": 0.0}, inputs, 3)

@@ -112,10 +112,10 @@ def test_bad_parameters_are_named():
         make_slave(PurePursuit, {"path_type": 1, "radius": -1.0})
 
 
-def test_fmu_validates_and_runs_alone(built_fmus):
+def test_fmu_validates_and_runs_alone(edition_fmus):
     from fmpy.validation import validate_fmu
 
-    path = str(built_fmus["PurePursuit"])
+    path = str(edition_fmus["PurePursuit"])
     assert validate_fmu(path) == []
     out = isolated(fmu_child, path, {}, {"x": 0.3, "y": 0.05, "theta": 0.0, "v": 0.167}, 5)
     assert out["alpha_ref"] == pytest.approx(pursuit(0.3, 0.05, 0.0, 0.167), abs=1e-12)

@@ -106,10 +106,10 @@ def test_bad_parameters_are_named():
         make_slave(Stanley, {"k_soft": 0.0})
 
 
-def test_fmu_validates_and_runs_alone(built_fmus):
+def test_fmu_validates_and_runs_alone(edition_fmus):
     from fmpy.validation import validate_fmu
 
-    path = str(built_fmus["Stanley"])
+    path = str(edition_fmus["Stanley"])
     assert validate_fmu(path) == []
     out = isolated(fmu_child, path, {}, {"x": 0.3, "y": 0.05, "theta": 0.1, "v": 0.167}, 5)
     assert out["alpha_ref"] == pytest.approx(stanley(0.3, 0.05, 0.1, 0.167), abs=1e-12)
