@@ -264,8 +264,9 @@ def test_model_exchange_plant_agrees_with_the_reference_and_cosimulation_in_free
     me_err, cs_err = _compare(me, ref), _compare(cs, ref)
     scale = {c: float(np.max(np.abs(ref[:, model.STATE_NAMES.index(c)]))) for c in STATE_COLUMNS}
     # CVode (BDF) at rtol 1e-8 with absolute tolerances rtol x nominal (1): its local error
-    # control keeps the global error near 1e3 x rtol over these ~1000 steps (measured: 2e-7
-    # on alpha_dot and v, 2e-8 on the positions). Bound 1e-6 of each state's range.
+    # control keeps the global error near 1e3 x rtol over these ~1000 steps (measured: 7e-8
+    # rad/s on alpha_dot, 3.5e-7 A on i_drive, 2e-8 on the angles). Bound 1e-6 of each
+    # state's range (or of 1 where the range is smaller).
     for c in STATE_COLUMNS:
         assert me_err[c] <= 1e-6 * max(scale[c], 1.0), (c, me_err[c])
     # the co-simulation edition (ETDRK4 substeps, docs/model.md: 4e-6 of the range)
@@ -299,7 +300,7 @@ def test_model_exchange_plant_locates_the_end_stop_contact(stop_run):
     switches, events = stop_run["switches"], stop_run["events"]
     assert len(switches) == 3 and ref[:, 3].max() > p.steer_limit  # contact, bounce, contact
     # every contact change of the reference is an event of the FMU, located by CVode's root
-    # finding on the indicators stop_gap_upper/lower (measured within 2e-7 s at rtol 1e-8)
+    # finding on the indicators stop_gap_upper/lower (measured 2e-8 to 2e-7 s at rtol 1e-8)
     assert len(events) == len(switches)
     for t_ref, t_me in zip(switches, events, strict=True):
         assert abs(t_me - t_ref) <= 2e-6, (t_ref, t_me)
@@ -313,7 +314,8 @@ def test_model_exchange_is_accurate_through_the_contact_where_cosimulation_is_no
     me_err = _compare(stop_run["me"], stop_run["ref"])
     cs_err = _compare(stop_run["cs"], stop_run["ref"])
     # ME: the right-hand side is smooth between the located events, so CVode keeps its
-    # accuracy (measured 3e-6 rad/s on alpha_dot, whose range is 2 rad/s)
+    # accuracy (measured 3e-6 to 5e-6 rad/s on alpha_dot, whose range is 2 rad/s; 3e-8 rad
+    # on alpha)
     assert me_err["alpha_dot"] <= 2e-5
     assert me_err["alpha"] <= 2e-7
     # CS: the fixed 1.3 ms substep straddles the contact, where the damper torque jumps by
