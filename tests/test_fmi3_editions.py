@@ -324,3 +324,125 @@ def test_model_exchange_is_accurate_through_the_contact_where_cosimulation_is_no
     assert 1e-2 <= cs_err["alpha_dot"] <= 0.1
     assert 1e-4 <= cs_err["alpha"] <= 1e-3
     assert me_err["alpha_dot"] < 1e-3 * cs_err["alpha_dot"]
+
+
+@pytest.mark.parametrize("interface", ["CoSimulation", "ModelExchange"])
+def test_a_bad_parameter_is_refused_naming_it(built_fmus3, interface):
+    messages = []
+    with pytest.raises(fmpy.fmi1.FMICallException):
+        fmpy.simulate_fmu(
+            str(built_fmus3["TricyclePlant"]),
+            stop_time=0.01,
+            output_interval=1e-3,
+            fmi_type=interface,
+            start_values={"wheelbase": -1.0},
+            logger=lambda *args: messages.append(args[-1].decode()),
+        )
+    assert any("TricyclePlant: parameter wheelbase = -1.0: must be > 0" in m for m in messages)
+
+
+def test_model_exchange_state_save_restore_keeps_the_contact_mode(
+    built_fmus3, descriptions, tmp_path
+):
+    from ctypes import c_double
+
+    md = descriptions["TricyclePlant"]
+    unzip = fmpy.extract(str(built_fmus3["TricyclePlant"]), unzipdir=str(tmp_path / "me"))
+    fmu = fmpy.fmi3.FMU3Model(
+        guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.modelExchange.modelIdentifier
+    )
+    fmu.instantiate()
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    fmu.updateDiscreteStates()
+    fmu.enterContinuousTimeMode()
+    nx = md.numberOfContinuousStates
+
+    def derivatives(x: list[float]) -> list[float]:
+        fmu.setContinuousStates((c_double * nx)(*x), nx)
+        dx = (c_double * nx)()
+        fmu.getContinuousStateDerivatives(dx, nx)
+        return list(dx)
+
+    from wmr_components.tricycle_plant import model
+
+    p = model.PlantParameters()
+    c = model.derived_constants(p)
+
+    def expected(x: list[float], contact: int) -> list[float]:
+        return model.derivatives(x, 0.0, 0.0, p, c, 0.0, contact)
+
+    free = [0.0, 0.0, 0.0, 0.5, 0.1, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    pressed = list(free)
+    pressed[3] = 0.61  # 10 mrad into the upper stop (steer_limit 0.6 rad), moving into it
+    assert expected(pressed, 1) != expected(pressed, 0)
+    # the mode is free until an event: the stop does not act yet
+    assert derivatives(pressed) == expected(pressed, 0)
+    fmu.enterEventMode()
+    derivatives(pressed)
+    fmu.updateDiscreteStates()  # the event: contact with the upper stop
+    fmu.enterContinuousTimeMode()
+    assert derivatives(pressed) == expected(pressed, 1)
+    saved = fmu.getFMUState()
+    fmu.enterEventMode()
+    derivatives(free)
+    fmu.updateDiscreteStates()  # back to free
+    fmu.enterContinuousTimeMode()
+    assert derivatives(pressed) == expected(pressed, 0)
+    fmu.setFMUState(saved)  # the saved state's mode is contact
+    assert derivatives(pressed) == expected(pressed, 1)
+    fmu.freeFMUState(saved)
+    fmu.terminate()
+    fmu.freeInstance()
+
+
+def test_both_editions_run_side_by_side_in_one_process(built_fmus, built_fmus3, tmp_path):
+    """Their bundles have distinct module names (wmr_fmu_* and wmr_fmu3_*), so instances of
+    both editions live in one process at once and do not share state."""
+    from fmpy.fmi2 import FMU2Slave
+
+    units = []
+    for edition, path in (
+        ("fmi2", built_fmus["TricyclePlant"]),
+        ("fmi3", built_fmus3["TricyclePlant"]),
+    ):
+        md = fmpy.read_model_description(str(path))
+        unzip = fmpy.extract(str(path), unzipdir=str(tmp_path / edition))
+        cls = FMU2Slave if edition == "fmi2" else fmpy.fmi3.FMU3Slave
+        fmu = cls(
+            guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier
+        )
+        fmu.instantiate()
+        if edition == "fmi2":
+            fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        get, set_ = (
+            (fmu.getReal, fmu.setReal) if edition == "fmi2" else (fmu.getFloat64, fmu.setFloat64)
+        )
+        units.append((fmu, md, get, set_))
+    rows = {0: [], 1: []}
+    for k in range(100):
+        for i, (fmu, md, get, set_) in enumerate(units):
+            # different voltages per edition first, then the same: no state is shared
+            volts = [6.0, 3.0] if (k >= 50 or i == 0) else [1.0, -4.0]
+            set_(_vrs(md, ["u_drive", "u_steer"]), volts)
+            fmu.doStep(k * 1e-2, 1e-2)
+            rows[i].append(get(_vrs(md, ["v", "alpha"])))
+    # each instance gives what the plain-Python slave gives with its own inputs
+    from wmr_components.tricycle_plant.slave import TricyclePlant
+
+    for i in (0, 1):
+        slave = TricyclePlant(instance_name=f"plain{i}")
+        slave.exit_initialization_mode()
+        expected = []
+        for k in range(100):
+            volts = [6.0, 3.0] if (k >= 50 or i == 0) else [1.0, -4.0]
+            slave.u_drive, slave.u_steer = volts
+            slave.do_step(k * 1e-2, 1e-2)
+            expected.append([slave._output("v"), slave._output("alpha")])
+        assert rows[i] == expected, i
+    assert rows[0][49] != rows[1][49]  # the two runs differ
+    for fmu, *_ in units:
+        fmu.terminate()
+        fmu.freeInstance()
