@@ -307,8 +307,14 @@ def test_load_dispatches_on_the_suffix(tmp_path, monkeypatch):
 def test_build_fmus():
     paths = wmr_cosim.build_fmus("PathController")
     assert list(paths) == ["PathController"] and paths["PathController"].is_file()
+    assert paths["PathController"].parent.name != "fmi3"  # the FMI 2.0 edition by default
+    fmi3 = wmr_cosim.build_fmus("PathController", fmi_version="3.0")["PathController"]
+    assert fmi3 == paths["PathController"].parent / "fmi3" / "PathController.fmu"
+    assert fmi3.is_file()
     with pytest.raises(WmrCosimError, match="unknown component 'Robot'"):
         wmr_cosim.build_fmus(["Robot"])
+    with pytest.raises(WmrCosimError, match="fmi_version '1.0'"):
+        wmr_cosim.build_fmus("PathController", fmi_version="1.0")
 
 
 def test_to_pandas_or_a_clear_error(fig4_short, monkeypatch):

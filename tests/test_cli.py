@@ -81,7 +81,9 @@ def test_validate_is_clean():
 
     proc = cli("validate")
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert proc.stdout.count("no problems found") == len(COMPONENTS) >= 3
+    # every component in both editions (FMI 2.0 and FMI 3.0)
+    assert proc.stdout.count("no problems found") == 2 * len(COMPONENTS) >= 6
+    assert proc.stdout.count("/fmi3/") == len(COMPONENTS)
 
 
 def test_monolithic_run(tmp_path):

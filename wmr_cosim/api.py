@@ -453,7 +453,11 @@ def configure(
 
 
 def build_fmus(
-    names: Sequence[str] | None = None, *, dest: str | Path | None = None, force: bool = False
+    names: Sequence[str] | None = None,
+    *,
+    dest: str | Path | None = None,
+    force: bool = False,
+    fmi_version: str = "2.0",
 ) -> dict[str, Path]:
     """Build the project's component FMUs if their sources changed (as ``wmr-cosim build``).
 
@@ -463,6 +467,8 @@ def build_fmus(
             builds all.
         dest: output folder; None: ``$WMR_COSIM_FMU_DIR``, else ``fmus/`` of the checkout.
         force: rebuild even if up to date.
+        fmi_version: which edition: ``"2.0"`` (pythonfmu, ``fmus/<Name>.fmu``) or ``"3.0"``
+            (pythonfmu3, ``fmus/fmi3/<Name>.fmu``, the plant with Model Exchange too).
 
     Returns:
         Component name -> path of its ``.fmu``.
@@ -476,11 +482,14 @@ def build_fmus(
     if isinstance(names, str):
         names = [names]
     try:
+        if fmi_version not in build.FMI_VERSIONS:
+            raise ValueError(f"fmi_version {fmi_version!r}: expected one of {build.FMI_VERSIONS}")
         reports = build.build(
             list(names) if names else None,
             Path(dest) if dest is not None else None,
             force=force,
             log=None,
+            editions=[("python", fmi_version)],
         )
     except (ValueError, RuntimeError) as err:
         raise WmrCosimError(str(err)) from err

@@ -152,8 +152,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
     paths = [Path(p) for p in args.fmus]
     if not paths:
-        build.build(log=None)
-        paths = [build.fmu_path(name) for name in build.COMPONENTS]
+        paths = [report.path for report in build.build(log=None)]  # every edition
     failed = 0
     for path in paths:
         if not path.is_file():
