@@ -128,6 +128,11 @@ class ComponentSlave(ComponentCore, Fmi3Slave):
             )
         )
 
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        ok = ComponentCore.do_step(self, current_time, step_size)
+        self.time = current_time + step_size  # the independent variable, for a host reading it
+        return ok
+
     # pythonfmu3's names of the hot calls
     def get_float64(self, vrs: list[int]) -> list[float]:
         return self._get_floats(vrs)
