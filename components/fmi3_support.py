@@ -133,6 +133,13 @@ class ComponentSlave(ComponentCore, Fmi3Slave):
         self.time = current_time + step_size  # the independent variable, for a host reading it
         return ok
 
+    def _get_fmu_state(self) -> dict[str, Any]:
+        return {**ComponentCore._get_fmu_state(self), "time": self.time}
+
+    def _set_fmu_state(self, state: dict[str, Any]) -> None:
+        ComponentCore._set_fmu_state(self, state)
+        self.time = float(state["time"])
+
     # pythonfmu3's names of the hot calls
     def get_float64(self, vrs: list[int]) -> list[float]:
         return self._get_floats(vrs)

@@ -18,7 +18,6 @@ from __future__ import annotations
 import hashlib
 import importlib
 import json
-import math
 import os
 import subprocess
 import sys
@@ -194,7 +193,7 @@ def model_exchange_dependencies(component: type) -> dict[str, tuple[str, ...]]:
         changed[k] += 1e-3 * (1.0 + abs(base[k]))
         slave._set_continuous_states(changed)
         for key, value in probe().items():
-            if not math.isclose(value, reference[key], rel_tol=0.0, abs_tol=0.0):
+            if value != reference[key]:
                 seen[key].append(name)
         slave._set_continuous_states(base)
     for name in inputs:
