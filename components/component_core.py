@@ -70,7 +70,7 @@ def _setter(names: tuple[str, ...]) -> Callable[[Any, list[float]], None]:
         raise ValueError(f"not attribute names: {names!r}")
     targets = "".join(f"self.{name}, " for name in names)
     namespace: dict[str, Any] = {}
-    exec(f"def set_values(self, values):\n    {targets}= values\n", namespace)  # noqa: S102
+    exec(f"def set_values(self, values):\n    {targets}= values\n", namespace)
     return namespace["set_values"]
 
 

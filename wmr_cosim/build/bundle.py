@@ -10,7 +10,7 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-from wmr_cosim.build import COMPONENTS, COMPONENTS_DIR, SHARED_PACKAGES
+from wmr_cosim.build.catalog import COMPONENTS, COMPONENTS_DIR, SHARED_PACKAGES
 
 # the FMI-version-neutral plumbing every bundle carries
 CORE_FILES = ("__init__.py", "component_core.py")

@@ -17,11 +17,10 @@ import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
-from wmr_cosim.build import (
+from wmr_cosim.build.catalog import (
     BUILD_INFO,
     COMPONENTS,
     COMPONENTS_DIR,
-    BuildError,
     BuildReport,
     fmu_path,
     is_stale,
@@ -29,6 +28,7 @@ from wmr_cosim.build import (
 )
 from wmr_cosim.build.bundle import stage_bundle
 from wmr_cosim.build.model_description import finish_model_description
+from wmr_cosim.errors import BuildError
 
 
 def build_all(

@@ -27,18 +27,18 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from wmr_cosim.build import (
+from wmr_cosim.build.bundle import stage_bundle
+from wmr_cosim.build.catalog import (
     BUILD_INFO,
     COMPONENTS,
     COMPONENTS_DIR,
-    BuildError,
     BuildReport,
     built_hash,
     fmu_path,
     source_hash,
 )
-from wmr_cosim.build.bundle import stage_bundle
 from wmr_cosim.build.model_description3 import finish_model_description3
+from wmr_cosim.errors import BuildError
 
 EDITION = ("python", "3.0")
 HERE = Path(__file__).resolve().parent
