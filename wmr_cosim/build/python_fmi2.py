@@ -17,6 +17,7 @@ import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
+from wmr_cosim.build.bundle import stage_bundle
 from wmr_cosim.build.catalog import (
     BUILD_INFO,
     COMPONENTS,
@@ -26,7 +27,6 @@ from wmr_cosim.build.catalog import (
     is_stale,
     source_hash,
 )
-from wmr_cosim.build.bundle import stage_bundle
 from wmr_cosim.build.model_description import finish_model_description
 from wmr_cosim.errors import BuildError
 
