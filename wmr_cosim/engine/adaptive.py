@@ -37,9 +37,10 @@ from wmr_cosim.engine.algorithms import (
     FixedStep,
     Housekeeping,
     RunContext,
+    exchange,
     step_groups,
 )
-from wmr_cosim.engine.instance import HotCalls, Instance, get_outputs, set_inputs
+from wmr_cosim.engine.instance import HotCalls, Instance
 from wmr_cosim.engine.master import CoSimulation
 from wmr_cosim.engine.options import (
     ESTIMATORS,
@@ -459,8 +460,7 @@ class Adaptive(Algorithm):
             if again:
                 take(state, again_slots, out=kept)
                 for hot in again:  # in execution order, so feedthrough chains settle
-                    set_inputs(hot, t_end, state_c)
-                    get_outputs(hot, t_end, False)
+                    exchange(hot, t_end, state_c, full=False)
                 take(state, exch, out=out)
                 state[again_slots] = kept  # pass on what the base algorithm computed
             else:

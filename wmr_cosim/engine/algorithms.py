@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 from fmpy.fmi2 import fmi2True
 
-from wmr_cosim.engine.instance import DISCARD, HotCalls, Instance, get_outputs, set_inputs
+from wmr_cosim.engine.instance import DISCARD, HotCalls, Instance
 from wmr_cosim.engine.options import FIXED_STEP_ALGORITHMS
 from wmr_cosim.engine.plan import Plan
 from wmr_cosim.engine.results import Recorder, RowWriter
@@ -188,8 +188,14 @@ def step_groups(
     full: bool,
     h: float = 0.0,
     no_set_prior: int = fmi2True,
+    step: bool = True,
+    inputs: bool = True,
 ) -> HotCalls | None:
     """One macro step from ``t``: per group, set every input, step every one, read every one.
+
+    The one place where inputs are set (with the NaN check) and outputs read; the loops of
+    every algorithm come here. Each record is unpacked into locals (cheaper than attribute
+    access, on the path every instance takes every step).
 
     Args:
         groups: the due instances in groups (Gauss-Seidel: one per instance; Jacobi: one).
@@ -198,23 +204,67 @@ def step_groups(
         full: read every output (a row is recorded after this step), not only connected ones.
         h: the step [s] of instances whose ``step_size`` is 0 (a variable step).
         no_set_prior: ``noSetFMUStatePriorToCurrentPoint`` (fmi2False: may be rolled back).
+        step: False: only set the inputs and read the outputs at ``t`` (no ``fmi2DoStep``),
+            as at initialization or to evaluate direct feedthrough again.
+        inputs: False: set no inputs (only step and read).
 
     Returns:
         The instance whose ``fmi2DoStep`` returned discard (None if none did); other statuses
         above warning raise through :meth:`Instance.check`.
     """
     for group in groups:
-        for hot in group:
-            set_inputs(hot, t, state_c)
-        for hot in group:
-            status = hot.do_step(hot.component, t, hot.step_size or h, no_set_prior)
-            if status:
-                if status == DISCARD:
-                    return hot
-                hot.instance.check(status, "fmi2DoStep", t)
-        for hot in group:
-            get_outputs(hot, t, full)
+        for (inst, c, sr, ivr, nin, ibuf, copies, sources, gin,
+             _ds, _hh, _gr, _ovr, _nout, _obuf, _cvr, _cn, _gout) in group:  # fmt: skip
+            if not inputs:
+                break
+            if nin:
+                bad = 0.0  # v - v is 0.0 for finite v, NaN for NaN and inf
+                for j, k in copies:
+                    v = state_c[k]
+                    ibuf[j] = v
+                    bad += v - v
+                for j, src in sources:
+                    v = src(t)
+                    ibuf[j] = v
+                    bad += v - v
+                if bad != 0.0:
+                    inst.check_finite(t)
+                status = sr(c, ivr, nin, ibuf)
+                if status:
+                    inst.check(status, "fmi2SetReal", t)
+            if gin:
+                inst.set_generic_inputs(t)
+        if step:
+            for hot in group:
+                status = hot[9](hot[1], t, hot[10] or h, no_set_prior)  # do_step(c, t, h, flag)
+                if status:
+                    if status == DISCARD:
+                        return hot
+                    hot.instance.check(status, "fmi2DoStep", t)
+        for (inst, c, _sr, _ivr, _nin, _ibuf, _copies, _sources, _gin,
+             _ds, _hh, gr, ovr, nout, obuf, cvr, cn, gout) in group:  # fmt: skip
+            if not full:
+                ovr, nout = cvr, cn
+            if nout:
+                status = gr(c, ovr, nout, obuf)
+                if status:
+                    inst.check(status, "fmi2GetReal", t)
+            if gout:
+                inst.read_generic_outputs(t)
     return None
+
+
+def exchange(hot: HotCalls, t: float, state_c: Any, full: bool = True, inputs: bool = True) -> None:
+    """Set one instance's inputs and read its outputs at ``t``, without stepping it.
+
+    Args:
+        hot: the instance's hot calls.
+        t: the time [s] (sources are sampled at it).
+        state_c: the value array (ctypes view).
+        full: read every output, not only the connected ones.
+        inputs: False: only read the outputs.
+    """
+    step_groups(((hot,),), t, state_c, full, step=False, inputs=inputs)
 
 
 class FixedStep(Algorithm):

@@ -3,8 +3,9 @@
 :class:`Instance` is the engine's instance seam for FMI 2.0 co-simulation FMUs: the plan says
 what it reads and what feeds it; the instance loads the FMU, holds preallocated value-reference
 arrays and buffers (its output buffers are views into the master's value array) and checks
-every status. The algorithms drive it through :class:`HotCalls` and :func:`set_inputs` /
-:func:`get_outputs`, which set all Real inputs (and read all Real outputs) in one call each.
+every status. The algorithms drive it through :class:`HotCalls`
+(:func:`wmr_cosim.engine.algorithms.step_groups`), which set all Real inputs (and read all Real
+outputs) in one call each.
 """
 
 from __future__ import annotations
@@ -547,42 +548,3 @@ class HotCalls(NamedTuple):
     conn_vr: Any
     n_conn: int
     generic_out: bool  # Integer or Boolean outputs too
-
-
-def set_inputs(hot: HotCalls, t: float, state_c: Any) -> None:
-    """Set an instance's inputs from the value array and its sources (sampled at ``t``).
-
-    A NaN or infinite value is never passed on: :class:`NonFiniteValueError` names the input.
-    """
-    if hot.n_in:
-        ibuf = hot.in_buf
-        bad = 0.0  # v - v is 0.0 for finite v, NaN for NaN and inf
-        for j, k in hot.in_copies:
-            v = state_c[k]
-            ibuf[j] = v
-            bad += v - v
-        for j, src in hot.in_sources:
-            v = src(t)
-            ibuf[j] = v
-            bad += v - v
-        if bad != 0.0:
-            hot.instance.check_finite(t)
-        status = hot.set_real(hot.component, hot.in_vr, hot.n_in, ibuf)
-        if status:
-            hot.instance.check(status, "fmi2SetReal", t)
-    if hot.generic_in:
-        hot.instance.set_generic_inputs(t)
-
-
-def get_outputs(hot: HotCalls, t: float, full: bool) -> None:
-    """Read an instance's outputs into the value array: all (``full``) or the connected ones."""
-    if full:
-        vr, n = hot.out_vr, hot.n_out
-    else:
-        vr, n = hot.conn_vr, hot.n_conn
-    if n:
-        status = hot.get_real(hot.component, vr, n, hot.out_buf)
-        if status:
-            hot.instance.check(status, "fmi2GetReal", t)
-    if hot.generic_out:
-        hot.instance.read_generic_outputs(t)

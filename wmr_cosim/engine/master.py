@@ -37,14 +37,13 @@ from wmr_cosim.engine.algorithms import (
     Algorithm,
     RunContext,
     algorithm_named,
+    exchange,
 )
 from wmr_cosim.engine.archive import ArchiveError, safe_extract
 from wmr_cosim.engine.instance import (
     Instance,
     format_time,
-    get_outputs,
     guard_pythonfmu_module,
-    set_inputs,
 )
 from wmr_cosim.engine.model_description import other_platform_binary
 from wmr_cosim.engine.options import FIXED_STEP_ALGORITHMS, FMU_LOGGING
@@ -319,11 +318,10 @@ class CoSimulation:
         # later in the order, which never feed a direct feedthrough) get a value, then go in
         # execution order so feedthrough chains settle at t0.
         for slave in slaves:
-            get_outputs(slave.hot, t0, True)
+            exchange(slave.hot, t0, slave.state_c, inputs=False)
         by_name = {s.name: s for s in slaves}
         for name in plan.order:
-            set_inputs(by_name[name].hot, t0, state_c)
-            get_outputs(by_name[name].hot, t0, True)
+            exchange(by_name[name].hot, t0, state_c)
         state[0] = t0
         np.take(state, plan.record_slots, out=recorder.rows[0], mode="clip")
         recorder.count = 1

@@ -18,10 +18,16 @@ from typing import Any
 import numpy as np
 
 from wmr_cosim import build
-from wmr_cosim.engine.plan import grid_count
+from wmr_cosim.engine.plan import check_time_grid
 from wmr_cosim.engine.results import Result
 from wmr_cosim.engine.sources import Constant, Source, Table, source_from_dict
-from wmr_cosim.errors import ConnectionSpecError, FMULoadError, ScenarioError, WmrCosimError
+from wmr_cosim.errors import (
+    ConnectionSpecError,
+    FMULoadError,
+    ScenarioError,
+    SetupError,
+    WmrCosimError,
+)
 from wmr_cosim.scenario import ALGORITHMS, COMPONENT_NAMES, InstanceConfig, Scenario, load
 
 __all__ = ["SimulationResult", "as_scenario", "build_fmus", "configure", "simulate"]
@@ -164,23 +170,19 @@ def _check_time(value: Any, keyword: str, *, positive: bool = False) -> float:
     return float(value)
 
 
+# the engine's argument names -> the keywords of configure() and simulate()
+_KEYWORDS = {"base_step": "step_size", "record_interval": "output_interval"}
+
+
 def _check_time_grid(s: Scenario) -> None:
-    """The checks the master makes on the time grid, made before anything is built."""
-    if s.stop_time <= s.start_time:
-        raise ScenarioError(
-            f"must be after start_time {s.start_time!r}, got {s.stop_time!r}", field="stop_time"
-        )
-    if grid_count(s.stop_time - s.start_time, s.base_step) is None:
-        raise ScenarioError(
-            f"stop_time - start_time = {s.stop_time - s.start_time!r} is not an integer "
-            f"multiple of the step size {s.base_step!r}",
-            field="stop_time",
-        )
-    if s.record_interval is not None and grid_count(s.record_interval, s.base_step) is None:
-        raise ScenarioError(
-            f"{s.record_interval!r} is not an integer multiple of the step size {s.base_step!r}",
-            field="output_interval",
-        )
+    """The master's checks of the time grid, made before anything is built (keywords named)."""
+    try:
+        check_time_grid(s.start_time, s.stop_time, s.base_step, s.record_interval)
+    except SetupError as err:
+        message = str(err).partition(": ")[2] if err.field else str(err)
+        for name, keyword in _KEYWORDS.items():
+            message = message.replace(name, keyword)
+        raise ScenarioError(message, field=_KEYWORDS.get(err.field or "", err.field)) from None
 
 
 def _swap(inst: InstanceConfig, fmu: Any, where: str) -> None:

@@ -14,6 +14,7 @@ from typing import Any
 
 from lxml import etree
 
+from wmr_cosim.engine.model_description import unit_of
 from wmr_cosim.errors import ScenarioError
 from wmr_cosim.scenario.model import Scenario
 from wmr_cosim.scenario.ssp.schema import (
@@ -34,14 +35,6 @@ from wmr_cosim.scenario.ssp.schema import (
 
 def _float_text(value: float) -> str:
     return repr(float(value))
-
-
-def unit_of(mv: Any) -> str | None:
-    if mv.unit:
-        return mv.unit
-    if mv.declaredType is not None and mv.declaredType.unit:
-        return mv.declaredType.unit
-    return None
 
 
 def _connector_type(parent: etree._Element, mv: Any) -> None:
