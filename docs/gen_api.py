@@ -376,7 +376,7 @@ def _render_item(item: Item) -> list[str]:
     out = [f"{level} `{short_name}`", ""]
     if item.kind == "data":
         # double quotes, as ruff format writes Python code blocks in Markdown
-        value = repr(item.obj).replace("'", '"') if "\"" not in repr(item.obj) else repr(item.obj)
+        value = repr(item.obj).replace("'", '"') if '"' not in repr(item.obj) else repr(item.obj)
         out += ["```python", f"{short_name} = {value}", "```", ""]
         comment = _data_comment(item)
         if comment:
