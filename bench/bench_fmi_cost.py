@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import types
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +24,7 @@ from common import median_time, write_json
 from wmr_components.motor_control.slave import MotorControl
 from wmr_components.path_controller.slave import PathController
 from wmr_components.tricycle_plant.slave import TricyclePlant
+from wmr_cosim.engine.algorithms import Algorithm, RunContext
 from wmr_cosim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -37,35 +37,35 @@ def with_fmi() -> None:
         sim.run()
 
 
-def _floor_loop(self, plan, slaves, state, recorder, writer) -> None:
-    """CoSimulation._loop replaced by the bare calls (uses the master's private fields)."""
-    by_name = {s.name: s for s in slaves}
-    due = []
-    for name in plan.order:
-        s = by_name[name]
-        sr, ds, gr = s.hot_fn
-        due.append(
-            (s.step_multiple, s.hot_component, sr, s.hot_in_vr, s.in_real_n, s.hot_in_buf,
-             s.in_real_copies, ds, s.step_size, gr, s.hot_conn_vr, s.conn_real_n, s.hot_out_buf)
-        )  # fmt: skip
-    values = slaves[0].state_c
-    t0, h = self.start_time, self.base_step
-    for n in range(plan.n_steps):
-        t = t0 + n * h
-        for m, c, sr, ivr, nin, ibuf, copies, ds, hh, gr, ovr, nout, obuf in due:
-            if n % m:
-                continue
-            for j, k in copies:
-                ibuf[j] = values[k]
-            sr(c, ivr, nin, ibuf)
-            ds(c, t, hh, 1)
-            gr(c, ovr, nout, obuf)
+class CallFloor(Algorithm):
+    """The bare calls as an algorithm of the engine: no checks, no recording."""
+
+    name = "call-floor"
+
+    def run(self, ctx: RunContext) -> None:
+        due = [
+            (s.step_multiple, h.component, h.set_real, h.in_vr, h.n_in, h.in_buf, h.in_copies,
+             h.do_step, h.step_size, h.get_real, h.conn_vr, h.n_conn, h.out_buf)
+            for s, h in ((s, s.hot) for s in ctx.instances)
+        ]  # fmt: skip
+        values = ctx.state_c
+        t0, h = ctx.start_time, ctx.base_step
+        for n in range(ctx.plan.n_steps):
+            t = t0 + n * h
+            for m, c, sr, ivr, nin, ibuf, copies, ds, hh, gr, ovr, nout, obuf in due:
+                if n % m:
+                    continue
+                for j, k in copies:
+                    ibuf[j] = values[k]
+                sr(c, ivr, nin, ibuf)
+                ds(c, t, hh, 1)
+                gr(c, ovr, nout, obuf)
 
 
 def call_floor() -> None:
     scenario = load_scenario(SCENARIO)
     with scenario.cosimulation(rebuild=False) as sim:
-        sim._loop = types.MethodType(_floor_loop, sim)
+        sim.algorithm = CallFloor()
         sim.run()
 
 
