@@ -125,8 +125,9 @@ def test_plant_derivative_dependencies_follow_the_equations(descriptions):
 # non-default parameters, so that setting them is compared too
 PARAMETERS = {
     "TricyclePlant": {"mass_platform": 25.0, "alpha0": 0.1, "v0": 0.05},
-    "MotorControl": {"ka": 250.0, "kv": 25.0},
-    "PathController": {"k": 1.2, "v_cruise": 0.2},
+    "MotorControl": {"ka": 250.0, "kv": 25.0, "steer_mode": 1},  # an Int32 parameter
+    # an Int32 and a String parameter: a spline through inline waypoints
+    "PathController": {"k": 1.2, "v_cruise": 0.2, "path_type": 3, "waypoints": "0 0; 1 0.3; 2 0.2"},
     "PurePursuit": {"v_cruise": 0.2},
     "Stanley": {"k_stanley": 1.5},
     "PIMotorControl": {"kp": 2.5},
@@ -176,34 +177,50 @@ def _vrs(md, names):
     return [by_name[n] for n in names]
 
 
-def test_state_save_and_restore_replays_the_plant_exactly(built_fmus3, descriptions, tmp_path):
-    md = descriptions["TricyclePlant"]
-    unzip = fmpy.extract(str(built_fmus3["TricyclePlant"]), unzipdir=str(tmp_path / "plant"))
+@pytest.mark.parametrize("name", NAMES)
+def test_state_save_restore_and_reset_replay_exactly(built_fmus3, descriptions, tmp_path, name):
+    md = descriptions[name]
+    ports, _ = _ports(name)
+    unzip = fmpy.extract(str(built_fmus3[name]), unzipdir=str(tmp_path / name))
     fmu = fmpy.fmi3.FMU3Slave(
         guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier
     )
     fmu.instantiate()
-    fmu.enterInitializationMode()
-    fmu.exitInitializationMode()
-    u, y = _vrs(md, ["u_drive", "u_steer"]), _vrs(md, ["x", "y", "theta", "alpha", "v"])
+    inputs = [p.name for p in ports if p.causality == "input"]
+    u = _vrs(md, inputs)
+    y = _vrs(md, [p.name for p in ports if p.causality == "output"])
+
+    def start() -> None:
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
 
     def run(k0: int, n: int) -> list[list[float]]:
         rows = []
         for k in range(k0, k0 + n):
-            fmu.setFloat64(u, [8.0 * math.sin(0.1 * k), 12.0 * math.cos(0.3 * k)])
-            fmu.doStep(k * 1e-2, 1e-2)
+            t = k * 1e-2
+            # the plant gets volts, the controllers moderate poses, speeds and angles
+            scale = 8.0 if name == "TricyclePlant" else 0.2
+            fmu.setFloat64(u, [scale * (0.5 + math.sin((1 + i) * t)) for i in range(len(u))])
+            fmu.doStep(t, 1e-2)
             rows.append(fmu.getFloat64(y))
         return rows
 
+    start()
     run(0, 20)
     state = fmu.getFMUState()
     serialized = fmu.serializeFMUState(state)
     first = run(20, 30)
+    assert len({tuple(r) for r in first}) > 1  # the outputs move
     fmu.setFMUState(state)
     assert run(20, 30) == first
     fmu.setFMUState(fmu.deserializeFMUState(serialized))
     assert run(20, 30) == first
     fmu.freeFMUState(state)
+    # fmi3Reset: back to the instantiated state; the same run gives the same rows
+    fmu.reset()
+    start()
+    run(0, 20)
+    assert run(20, 30) == first
     fmu.terminate()
     fmu.freeInstance()
 
