@@ -455,3 +455,38 @@ def test_etd_step_agrees_with_classical_rk4_where_both_are_accurate(h):
     lost_term = p.resistance_drive / p.inductance_drive * 1.0 * h
     error = abs(etd[model.II_DRIVE] - fine[model.II_DRIVE])
     assert error < max(1e-6 * lost_term, 1e-13), (h, error, lost_term)
+
+
+# --- 6. the end-stop contact mode (Model Exchange) ----------------------------------------
+
+
+def test_contact_mode_gives_the_same_torque_as_the_state_where_they_agree():
+    """``stop_torque(..., contact=mode)`` is the co-simulation's ``stop_torque`` wherever the
+    mode is the one the state implies, so the ME edition integrates the same equations."""
+    p = P0
+    for alpha in (-0.7, -0.61, -0.3, 0.0, 0.45, 0.6001, 0.75):
+        for alpha_dot in (-2.0, -0.1, 0.0, 0.3, 2.5):
+            mode = model.stop_contact(alpha, alpha_dot, p)
+            assert mode == (1 if alpha > p.steer_limit else -1 if alpha < -p.steer_limit else 0)
+            assert model.stop_torque(alpha, alpha_dot, p, mode) == model.stop_torque(
+                alpha, alpha_dot, p
+            )
+
+
+def test_contact_mode_extends_each_side_smoothly_past_the_stop():
+    p = P0
+    # free mode past the stop: no torque (the event has not been handled yet)
+    assert model.stop_torque(0.61, 1.0, p, contact=0) == 0.0
+    # contact mode a hair before the stop, moving in: the damper acts, and the spring term is
+    # continuous in alpha through the stop (what an event locator needs)
+    before = model.stop_torque(p.steer_limit - 1e-9, 1.0, p, contact=1)
+    at = model.stop_torque(p.steer_limit, 1.0, p, contact=1)
+    assert at == -p.stop_damping * 1.0 and abs(before - at) < 1e-6
+    # the lower stop mirrors the upper one, and a stop never pulls
+    assert model.stop_torque(-0.62, -0.5, p, -1) == -model.stop_torque(0.62, 0.5, p, 1)
+    assert model.stop_torque(0.62, -5.0, p, 1) == 0.0  # rebounding fast: clipped at 0
+    # moving into a stop within the tolerance counts as contact, moving out does not
+    edge = p.steer_limit - 0.5 * model.CONTACT_TOLERANCE
+    assert model.stop_contact(edge, 0.1, p) == 1 and model.stop_contact(edge, -0.1, p) == 0
+    assert model.stop_contact(-edge, -0.1, p) == -1
+    assert model.stop_event_indicators(0.25, p) == (p.steer_limit - 0.25, 0.25 + p.steer_limit)
