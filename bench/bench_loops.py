@@ -117,7 +117,10 @@ def plot(data: dict, path: Path) -> Path:
             for r in runs:
                 text = f"{r['step'] * 1e3:g} ms" if annotate == "step" else f"{r['tolerance']:g}"
                 ax.annotate(
-                    text, (r["wall_s"], r[metric]), textcoords="offset points", xytext=(5, 3),
+                    text,
+                    (r["wall_s"], r[metric]),
+                    textcoords="offset points",
+                    xytext=(5, 3),
                     fontsize=7,
                 )
         ax.set_xlabel("wall time of the run [s] (median)")
@@ -161,7 +164,9 @@ def main() -> None:
             runs.append((key, h, dataclasses.replace(sc, base_step=h, loops=settings)))
     for tol in TOLERANCES:
         settings = AdaptiveSettings(tolerance=tol, min_step=MIN_STEP, max_step=MAX_STEP)
-        runs.append(("adaptive", tol, dataclasses.replace(sc, algorithm="adaptive", adaptive=settings)))
+        runs.append(
+            ("adaptive", tol, dataclasses.replace(sc, algorithm="adaptive", adaptive=settings))
+        )
     walls: dict[int, list[float]] = {i: [] for i in range(len(runs))}
     outcome: dict[int, dict] = {}
     for repeat in range(args.repeats):

@@ -366,9 +366,9 @@ def _check_monolithic(s: Scenario) -> None:
     """The monolithic reference ignores what it does not know; reject it here instead."""
     import difflib
 
+    from wmr_components.current_limiter.slave import PORTS as AMP_PORTS
     from wmr_components.motor_control.slave import PORTS as MOTOR_PORTS
     from wmr_components.path_controller.slave import PORTS as PATH_PORTS
-    from wmr_components.current_limiter.slave import PORTS as AMP_PORTS
     from wmr_components.tricycle_plant.slave import PORTS as PLANT_PORTS
     from wmr_components.tricycle_plant.slave import QUASI_STATIC_PORTS
 
