@@ -36,11 +36,12 @@ from common import HERE, write_json
 
 from wmr_cosim.engine.adaptive import AdaptiveSettings
 from wmr_cosim.engine.options import LoopSettings
+from wmr_cosim.errors import WmrCosimError
 from wmr_cosim.robot.monolithic import run_monolithic
 from wmr_cosim.scenario import load_scenario
 
 ROOT = HERE.parent
-STEPS = (1e-3, 2e-3, 4e-3, 8e-3)
+STEPS = (1e-3, 2e-3, 5e-3, 10e-3, 20e-3)
 TOLERANCES = (1e-2, 1e-3, 1e-4)
 MIN_STEP, MAX_STEP = 5e-5, 1e-2
 STRONG = {
@@ -172,7 +173,14 @@ def main() -> None:
     for repeat in range(args.repeats):
         for i, (kind, value, s) in enumerate(runs):
             sim = s.cosimulation(rebuild=False)
-            wall, result = timed(sim)
+            if i in outcome and "failed" in outcome[i]:
+                continue  # a run that fails fails again: time it once
+            try:
+                wall, result = timed(sim)
+            except WmrCosimError as exc:  # e.g. the fixed point diverging at a long step
+                outcome[i] = {"failed": str(exc).split("; ")[0]}
+                print(f"repeat {repeat} {kind:20s} {value:8.2g} failed: {exc}", flush=True)
+                continue
             walls[i].append(wall)
             if repeat == 0:
                 outcome[i] = errors(result, reference)
@@ -198,9 +206,13 @@ def main() -> None:
         "adaptive": [],
     }
     for i, (kind, value, _s) in enumerate(runs):
+        key = "tolerance" if kind == "adaptive" else "step"
+        if "failed" in outcome[i]:
+            data.setdefault("failed", []).append({"kind": kind, key: value, **outcome[i]})
+            continue
         data[kind].append(
             {
-                ("tolerance" if kind == "adaptive" else "step"): value,
+                key: value,
                 "wall_s": statistics.median(walls[i]),
                 "wall_samples_s": walls[i],
                 **outcome[i],
@@ -208,6 +220,8 @@ def main() -> None:
         )
     print(write_json("loops", data))
     print(plot(data, ROOT / "docs" / "img" / "perf_loops.png"))
+    for row in data.get("failed", []):
+        print("failed:", row)
     for kind in ("fixed", "strong_fixed_point", "strong_newton", "adaptive"):
         for row in data[kind]:
             key = "tolerance" if kind == "adaptive" else "step"

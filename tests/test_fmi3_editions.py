@@ -131,6 +131,8 @@ PARAMETERS = {
     "PurePursuit": {"v_cruise": 0.2},
     "Stanley": {"k_stanley": 1.5},
     "PIMotorControl": {"kp": 2.5},
+    "TricyclePlantQuasiStatic": {"mass_platform": 25.0, "alpha0": 0.1, "v0": 0.05},
+    "CurrentLimiter": {"current_limit_drive": 0.5, "limit_gain": 100.0},
 }
 
 

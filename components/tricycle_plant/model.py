@@ -813,7 +813,14 @@ def quasi_static_currents(
 def with_quasi_static_currents(
     state: list[float], u_drive: float, u_steer: float, p: PlantParameters
 ) -> list[float]:
-    """A copy of ``state`` whose currents are :func:`quasi_static_currents`."""
+    """A copy of ``state`` whose currents are :func:`quasi_static_currents`.
+
+    Args:
+        state: the state, 11 values in the order of :data:`STATE_NAMES` (SI units).
+        u_drive: armature voltage of the drive motor [V].
+        u_steer: armature voltage of the steering motor [V].
+        p: the vehicle's :class:`PlantParameters`.
+    """
     out = list(state)
     out[II_DRIVE], out[II_STEER] = quasi_static_currents(state, u_drive, u_steer, p)
     return out
@@ -830,7 +837,14 @@ def derivatives_quasi_static(
 ) -> list[float]:
     """Time derivative of the state with quasi-static currents (the current rates are 0).
 
-    Arguments as :func:`derivatives`.
+    Args:
+        state: the state, 11 values in the order of :data:`STATE_NAMES` (SI units).
+        u_drive: armature voltage of the drive motor [V].
+        u_steer: armature voltage of the steering motor [V].
+        p: the vehicle's :class:`PlantParameters`.
+        c: its lumped constants, :func:`derived_constants` of ``p``.
+        load_force: resistive force at R [N] (:func:`generalized_forces`).
+        contact: the end-stop contact mode (:func:`stop_torque`; None: from alpha).
     """
     quasi = with_quasi_static_currents(state, u_drive, u_steer, p)
     d = derivatives(quasi, u_drive, u_steer, p, c, load_force, contact)
@@ -840,7 +854,12 @@ def derivatives_quasi_static(
 
 def max_stable_substep_quasi_static(p: PlantParameters, c: DerivedConstants) -> float:
     """Largest RK4 substep [s] without the electrical poles: as :func:`max_stable_substep`,
-    with the current <-> speed coupling replaced by the electrical damping kt ke / (R J)."""
+    with the current <-> speed coupling replaced by the electrical damping kt ke / (R J).
+
+    Args:
+        p: the vehicle's :class:`PlantParameters`.
+        c: its lumped constants, :func:`derived_constants` of ``p``.
+    """
     j_drive = (c.m_rear + c.m_front) * p.wheel_radius**2 / p.gear_drive**2  # at the shaft
     rates = [
         math.sqrt(p.stop_stiffness / c.steer_inertia),
@@ -870,7 +889,17 @@ def advance_quasi_static(
 
     ``n = ceil(step / max_substep)`` classical RK4 substeps of
     :func:`derivatives_quasi_static`; the returned state holds the quasi-static currents of
-    its end. Arguments as :func:`advance`.
+    its end.
+
+    Args:
+        state: the state, 11 values in the order of :data:`STATE_NAMES` (SI units).
+        u_drive: armature voltage of the drive motor [V].
+        u_steer: armature voltage of the steering motor [V].
+        step: the communication step [s], any length.
+        p: the vehicle's :class:`PlantParameters`.
+        c: its lumped constants, :func:`derived_constants` of ``p``.
+        max_substep: largest substep [s] (None: :func:`max_stable_substep_quasi_static`).
+        load_force: resistive force at R [N], held over the step.
     """
     h_max = max_substep if max_substep is not None else max_stable_substep_quasi_static(p, c)
     n = max(1, math.ceil(step / h_max - 1e-9))

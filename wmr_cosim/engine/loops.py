@@ -60,9 +60,10 @@ from wmr_cosim.engine.algorithms import (
     FixedStep,
     Housekeeping,
     RunContext,
+    exchange,
     step_groups,
 )
-from wmr_cosim.engine.instance import DISCARD, HotCalls, format_time, get_outputs, set_inputs
+from wmr_cosim.engine.instance import DISCARD, HotCalls, format_time
 from wmr_cosim.engine.master import CoSimulation
 from wmr_cosim.engine.options import (
     FIXED_STEP_ALGORITHMS,
@@ -118,7 +119,11 @@ class Loop:
         return bool(self.cycle)
 
     def describe(self, solver: str) -> str:
-        """One line for ``wmr-cosim info``: the loop, its unknowns and how it is solved."""
+        """One line for ``wmr-cosim info``: the loop, its unknowns and how it is solved.
+
+        Args:
+            solver: the solver's name (``[scenario.loops] solver``).
+        """
         how = (
             "solved at each communication point"
             if self.mode == "point"
@@ -173,6 +178,10 @@ def find_loops(plan: Plan, settings: LoopSettings) -> list[Loop]:
 
 def check_loops(plan: Plan, loops: Sequence[Loop]) -> None:
     """Refuse what cannot be iterated, naming the instance and the loop.
+
+    Args:
+        plan: the plan.
+        loops: its loops (:func:`find_loops`).
 
     Raises:
         SetupError: an instance with ``step_multiple > 1`` in a loop, one without
@@ -465,10 +474,8 @@ class LoopSolving(Algorithm):
 
             def evaluate(x: np.ndarray) -> np.ndarray:
                 work[run.slots] = x
-                for hot in run.hots:
-                    set_inputs(hot, t, work_c)
-                for hot in run.hots:
-                    get_outputs(hot, t, True)
+                # one group: every member's inputs from x, then every member's outputs
+                step_groups((run.hots,), t, work_c, True, step=False)
                 return state[run.slots]
 
             # the solution of the previous point is the better first guess: the values the
@@ -477,8 +484,7 @@ class LoopSolving(Algorithm):
             self._solve(run, t, evaluate, guess)
             run.last = state[run.slots].copy()
             for hot in run.settle_all if initial else run.settle:
-                set_inputs(hot, t, state_c)
-                get_outputs(hot, t, True)
+                exchange(hot, t, state_c)
 
         def step_solve(run: _LoopRun, t: float, h: float, source: np.ndarray) -> None:
             saved = save(run, t)
@@ -491,15 +497,10 @@ class LoopSolving(Algorithm):
                     restore(run, saved, t)
                 stepped = True
                 work[run.slots] = x
-                for hot in run.hots:
-                    set_inputs(hot, t, work_c)
-                for hot in run.hots:
-                    # fmi2False: this step may be rolled back
-                    status = hot.do_step(hot.component, t, hot.step_size, 0)
-                    if status:
-                        hot.instance.check(status, "fmi2DoStep", t)
-                for hot in run.hots:
-                    get_outputs(hot, t, True)
+                # one group: inputs from x, step (fmi2False: it may be rolled back), outputs
+                bad = step_groups((run.hots,), t, work_c, True, 0.0, 0)
+                if bad is not None:
+                    bad.instance.check(DISCARD, "fmi2DoStep", t)
                 return state[run.slots]
 
             try:
