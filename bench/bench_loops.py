@@ -61,8 +61,9 @@ def timed(sim):
 def loop_cost(repeats: int) -> dict:
     """Part 1: the current-limit loop against the same system without the loop."""
     looped = load_scenario(ROOT / "scenarios" / "current_limit.toml")
-    plain = dataclasses.replace(looped, loops=None)
-    plain.instances["plant"] = dataclasses.replace(plain.instances["plant"], fmu="TricyclePlant")
+    instances = dict(looped.instances)
+    instances["plant"] = dataclasses.replace(instances["plant"], fmu="TricyclePlant")
+    plain = dataclasses.replace(looped, loops=None, instances=instances)
     looped.fmu_paths()
     plain.fmu_paths()
     walls: dict[str, list[float]] = {"loop": [], "plain": []}
