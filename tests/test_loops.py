@@ -21,7 +21,12 @@ from wmr_cosim.engine.master import Connection, CoSimulation, InstanceSpec
 from wmr_cosim.engine.options import LoopSettings
 from wmr_cosim.engine.results import Result
 from wmr_cosim.engine.sources import Ramp, Step
-from wmr_cosim.errors import AlgebraicLoopError, LoopConvergenceError, SetupError
+from wmr_cosim.errors import (
+    AlgebraicLoopError,
+    LoopConvergenceError,
+    ScenarioError,
+    SetupError,
+)
 
 SOURCES = Path(__file__).parent / "fmu_sources"
 
@@ -300,8 +305,9 @@ def test_loop_inside_a_larger_system_keeps_the_rest_of_the_order(loop_fmus, algo
     assert set(sim.loop_log["loop"]) == {1.0}
 
 
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 @pytest.mark.parametrize("settings", [NEWTON, FIXED], ids=["newton", "fixed-point"])
-def test_iterate_gives_implicit_coupling_of_a_feedback_loop(loop_fmus, settings):
+def test_iterate_gives_implicit_coupling_of_a_feedback_loop(loop_fmus, settings, algorithm):
     # integ: x' = u; gain: y = lam x, y -> u. Gauss-Seidel (integ first) is forward Euler,
     # x_n = (1 + lam h)^n; the macro step iterated to convergence holds the end value,
     # x_n+1 = x_n + h lam x_n+1: backward Euler, x_n = (1 - lam h)^-n.
@@ -311,10 +317,11 @@ def test_iterate_gives_implicit_coupling_of_a_feedback_loop(loop_fmus, settings)
         InstanceSpec("gain", loop_fmus["loop_fn"], parameters={"a": lam}),
     ]
     connections = [Connection("integ.x", "gain.u"), Connection("gain.y", "integ.u")]
-    common = dict(stop_time=0.2, base_step=h, record=["integ.x"])
+    common = dict(stop_time=0.2, base_step=h, record=["integ.x"], algorithm=algorithm)
     n = np.arange(21)
-    plain = CoSimulation(instances, connections, **common).run()
-    np.testing.assert_allclose(plain["integ.x"], (1 + lam * h) ** n, rtol=1e-12)
+    if algorithm == "gauss-seidel":
+        plain = CoSimulation(instances, connections, **common).run()
+        np.testing.assert_allclose(plain["integ.x"], (1 + lam * h) ** n, rtol=1e-12)
     strong = LoopCoSimulation(
         instances,
         connections,
@@ -326,3 +333,106 @@ def test_iterate_gives_implicit_coupling_of_a_feedback_loop(loop_fmus, settings)
     result = strong.run()
     np.testing.assert_allclose(result["integ.x"], (1 - lam * h) ** -n, rtol=1e-10)
     assert set(strong.loop_log["converged"]) == {1.0}
+
+
+# --- [scenario.loops] in scenario files --------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "table, message",
+    [
+        ({"solver": "broyden"}, "scenario.loops.solver: expected one of"),
+        ({"solver": "newton", "tolerance": 0}, "scenario.loops.tolerance"),
+        ({"solver": "newton", "max_iterations": 0}, "scenario.loops.max_iterations"),
+        ({"solver": "newton", "aitken": 1}, "scenario.loops.aitken: expected true or false"),
+        ({"solver": "newton", "on_failure": "ignore"}, "scenario.loops.on_failure"),
+        ({"iterate": True}, "scenario.loops.iterate: iterating needs a solver"),
+        ({"solver": "newton", "damping": 0.5}, "unknown field 'damping'"),
+        ({"solver": "newton", "nominal": {"y": 1.0}}, "expected 'instance.variable' names"),
+    ],
+)
+def test_bad_loop_fields_are_named(table, message):
+    from wmr_cosim.scenario.toml import parse_loops
+
+    with pytest.raises(ScenarioError, match=message):
+        parse_loops(table)
+
+
+def test_parse_loops_reads_every_field():
+    from wmr_cosim.scenario.toml import parse_loops
+
+    settings = parse_loops(
+        {
+            "solver": "fixed-point",
+            "tolerance": 1e-9,
+            "max_iterations": 7,
+            "relaxation": 0.5,
+            "aitken": True,
+            "iterate": True,
+            "on_failure": "warn",
+            "nominal": {"a.y": 2.0},
+        }
+    )
+    assert settings == LoopSettings(
+        solver="fixed-point",
+        tolerance=1e-9,
+        max_iterations=7,
+        relaxation=0.5,
+        aitken=True,
+        iterate=True,
+        on_failure="warn",
+        nominal={"a.y": 2.0},
+    )
+    assert LoopSettings().solver == "refuse" and not LoopSettings().active
+
+
+def _loop_scenario(tmp_path, loop_fmus, extra: str = "") -> Path:
+    path = tmp_path / "loop.toml"
+    path.write_text(
+        f"""
+[scenario]
+stop_time = 0.05
+base_step = 0.01
+{extra}
+[scenario.loops]
+solver = "newton"
+tolerance = 1e-12
+
+[instances.a]
+fmu = "{loop_fmus["loop_fn"].as_posix()}"
+parameters = {{ a = 0.5, b = 1.0 }}
+[instances.b]
+fmu = "{loop_fmus["loop_fn"].as_posix()}"
+parameters = {{ kind = 1 }}
+
+[connections]
+"b.u" = "a.y"
+"a.u" = "b.y"
+"""
+    )
+    return path
+
+
+def test_cli_run_writes_loops_csv_and_info_lists_the_loop(loop_fmus, tmp_path, capsys):
+    from wmr_cosim.cli.main import main
+
+    path = _loop_scenario(tmp_path, loop_fmus)
+    assert main(["info", str(path)]) == 0
+    text = capsys.readouterr().out
+    assert "loop 1 (a, b): algebraic loop a.u -> a.y -> b.u -> b.y" in text
+    assert "by newton" in text
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out), "--no-plot", "-q"]) == 0
+    log = Result.from_csv(out / "loops.csv")
+    assert list(log.variables) == ["loop", "iterations", "evaluations", "residual", "converged"]
+    assert len(log) == 6 and set(log["converged"]) == {1.0}
+    rows = Result.from_csv(out / "results.csv")
+    expected = brentq(lambda x: math.cos(x) / 2 + 1 - x, 0.0, 2.0, xtol=1e-15)
+    assert np.max(np.abs(rows["a.y"] - expected)) < 1e-10
+
+
+def test_loops_with_the_adaptive_algorithm_are_refused(loop_fmus, tmp_path):
+    from wmr_cosim.scenario import load
+
+    with pytest.raises(ScenarioError, match="fixed-step algorithm"):
+        load(_loop_scenario(tmp_path, loop_fmus, 'algorithm = "adaptive"'))
