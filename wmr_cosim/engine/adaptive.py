@@ -42,6 +42,7 @@ from wmr_cosim.engine.algorithms import (
 )
 from wmr_cosim.engine.instance import HotCalls, Instance
 from wmr_cosim.engine.master import CoSimulation
+from wmr_cosim.engine.model_description import nominal_of
 from wmr_cosim.engine.options import (
     ESTIMATORS,
     FIXED_STEP_ALGORITHMS,
@@ -367,11 +368,11 @@ class Adaptive(Algorithm):
                             reevaluate.add(src_ip.name)
                         slots.append(feed.slot)
                         names.append(name)
-                        nominal.append(given.get(name, _nominal(v)))
+                        nominal.append(given.get(name, nominal_of(v)))
                     elif feed.source is not None and not doubling:
                         name = f"{ip.name}.{feed.var.name}"
                         sources.append((name, feed.source))
-                        nominal.append(given.get(name, _nominal(feed.var)))
+                        nominal.append(given.get(name, nominal_of(feed.var)))
         self.signal_names = names + [name for name, _src in sources]
         unknown = sorted(set(given) - set(self.signal_names) - set(self.unmeasured))
         if unknown:
@@ -622,18 +623,6 @@ class Adaptive(Algorithm):
                 worst_forced[0],
                 worst_forced[1],
             )
-
-
-def _nominal(var: Any) -> float:
-    """The nominal attribute of a variable (or of its declared type), else 1."""
-    for text in (getattr(var, "nominal", None), getattr(var.declaredType, "nominal", None)):
-        try:
-            value = abs(float(text))
-        except (TypeError, ValueError):
-            continue
-        if math.isfinite(value) and value > 0:
-            return value
-    return 1.0
 
 
 # --------------------------------------------------------------------------------------------

@@ -65,6 +65,7 @@ from wmr_cosim.engine.algorithms import (
 )
 from wmr_cosim.engine.instance import DISCARD, HotCalls, format_time
 from wmr_cosim.engine.master import CoSimulation
+from wmr_cosim.engine.model_description import nominal_of
 from wmr_cosim.engine.options import (
     FIXED_STEP_ALGORITHMS,
     LOOP_FAILURE,
@@ -241,18 +242,6 @@ def _settle_instances(plan: Plan, loops: Sequence[Loop]) -> dict[int, list[str]]
                     changed = True
         result[loop.index] = [n for n in plan.order if n in downstream]
     return result
-
-
-def _nominal_of(var: Any) -> float:
-    """The nominal attribute of a variable (or of its declared type), else 1."""
-    for text in (getattr(var, "nominal", None), getattr(var.declaredType, "nominal", None)):
-        try:
-            value = abs(float(text))
-        except (TypeError, ValueError):
-            continue
-        if math.isfinite(value) and value > 0:
-            return value
-    return 1.0
 
 
 class _LoopRun:
@@ -456,7 +445,7 @@ class LoopSolving(Algorithm):
                 for n in loop.instances
             ]
             nominal = np.array(
-                [self.settings.nominal.get(v, _nominal_of(var_of[v])) for v in loop.variables],
+                [self.settings.nominal.get(v, nominal_of(var_of[v])) for v in loop.variables],
                 dtype=float,
             )
             slots = np.array([slot_of[v] for v in loop.variables], dtype=np.intp)

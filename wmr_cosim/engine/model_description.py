@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +22,22 @@ def unit_of(mv: Any) -> str | None:
     if mv.declaredType is not None and mv.declaredType.unit:
         return mv.declaredType.unit
     return None
+
+
+def nominal_of(mv: Any) -> float:
+    """The nominal size of a model variable, its own or its declared type's (else 1).
+
+    Args:
+        mv: an fmpy model variable.
+    """
+    for text in (getattr(mv, "nominal", None), getattr(mv.declaredType, "nominal", None)):
+        try:
+            value = abs(float(text))
+        except (TypeError, ValueError):
+            continue
+        if math.isfinite(value) and value > 0:
+            return value
+    return 1.0
 
 
 def storage(mv: Any) -> str:
