@@ -17,7 +17,7 @@ def built_fmus() -> dict[str, Path]:
     """The three component FMUs, (re)built if their sources changed: model name -> path."""
     from wmr_cosim import build
 
-    reports = build.build(log=None)
+    reports = build.build(log=None, editions=[build.PRIMARY_EDITION])
     return {r.model_name: Path(r.path) for r in reports}
 
 

@@ -9,15 +9,19 @@ from wmr_cosim import build
 
 
 def test_build_is_incremental(tmp_path):
-    first = build.build(["PathController"], dest=tmp_path, log=None)
+    first = build.build(
+        ["PathController"], dest=tmp_path, log=None, editions=[build.PRIMARY_EDITION]
+    )
     assert [r.rebuilt for r in first] == [True]
-    second = build.build(["PathController"], dest=tmp_path, log=None)
+    second = build.build(
+        ["PathController"], dest=tmp_path, log=None, editions=[build.PRIMARY_EDITION]
+    )
     assert [r.rebuilt for r in second] == [False]
     assert not build.is_stale("PathController", tmp_path)
 
 
 def test_changed_stamp_means_stale(tmp_path):
-    build.build(["PathController"], dest=tmp_path, log=None)
+    build.build(["PathController"], dest=tmp_path, log=None, editions=[build.PRIMARY_EDITION])
     path = build.fmu_path("PathController", tmp_path)
     with zipfile.ZipFile(path) as zf:
         entries = {i.filename: zf.read(i) for i in zf.infolist()}
@@ -26,7 +30,9 @@ def test_changed_stamp_means_stale(tmp_path):
         for name, data in entries.items():
             zf.writestr(name, data)
     assert build.is_stale("PathController", tmp_path)
-    assert build.build(["PathController"], dest=tmp_path, log=None)[0].rebuilt
+    assert build.build(
+        ["PathController"], dest=tmp_path, log=None, editions=[build.PRIMARY_EDITION]
+    )[0].rebuilt
 
 
 def test_model_description_carries_units_and_dependencies(built_fmus):

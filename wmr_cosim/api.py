@@ -484,7 +484,12 @@ def build_fmus(
         )
     except (ValueError, RuntimeError) as err:
         raise WmrCosimError(str(err)) from err
-    return {r.model_name: Path(r.path) for r in reports}
+    # every edition is built; the names map to the primary edition's files
+    return {
+        r.model_name: Path(r.path)
+        for r in reports
+        if Path(r.path) == build.fmu_path(r.model_name, Path(dest) if dest is not None else None)
+    }
 
 
 def _check_monolithic(s: Scenario) -> None:

@@ -156,6 +156,8 @@ def _check_names(names: Iterable[str] | None) -> list[str]:
 # built. A builder that cannot run here (no C compiler) logs one line and returns [].
 EDITIONS: dict[tuple[str, str], str] = {
     PRIMARY_EDITION: "wmr_cosim.build.python_fmi2:build_all",
+    ("native", "2.0"): "wmr_cosim.build.native:build_fmi2",
+    ("native", "3.0"): "wmr_cosim.build.native:build_fmi3",
 }
 
 
