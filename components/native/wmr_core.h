@@ -22,6 +22,14 @@
 #ifndef WMR_CORE_H
 #define WMR_CORE_H
 
+/* Only the FMI functions are exported (they are declared visibility("default") by the FMI
+   headers); everything declared here stays inside the shared library, so a host that has
+   symbols of the same names (plain names such as derivatives or outputs) cannot interpose. */
+#if defined(__GNUC__) && !defined(_WIN32)
+#pragma GCC visibility push(hidden)
+#endif
+
+
 #include <stddef.h>
 
 /* statuses, numbered as fmi2Status and fmi3Status (OK, Warning, Discard, Error, Fatal) */
@@ -141,5 +149,10 @@ int wmr_me_set_states(wmr_instance *w, const double *x, size_t n);
 int wmr_me_get_states(wmr_instance *w, double *x, size_t n);
 int wmr_me_get_derivatives(wmr_instance *w, double *dx, size_t n);
 int wmr_me_get_event_indicators(wmr_instance *w, double *z, size_t n);
+
+
+#if defined(__GNUC__) && !defined(_WIN32)
+#pragma GCC visibility pop
+#endif
 
 #endif

@@ -57,7 +57,16 @@ FMI_HEADERS = {
 }
 # -ffp-contract=off: no fused multiply-add, so that the sums are rounded as in the Python
 # model on every target (gcc contracts by default where the CPU has FMA, e.g. aarch64)
-CFLAGS = ("-std=c99", "-O2", "-fPIC", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off")
+CFLAGS = (
+    "-std=c99",
+    "-O2",
+    "-fPIC",
+    "-fvisibility=hidden",
+    "-Wall",
+    "-Wextra",
+    "-Werror",
+    "-ffp-contract=off",
+)
 GENERATION_TOOL = "wmr-cosim native builder (wmr_cosim.build.native)"
 LOG_CATEGORIES = (
     ("logStatusWarning", "Log messages with fmi2Warning status."),

@@ -6,6 +6,14 @@
 #ifndef MOTOR_CONTROL_H
 #define MOTOR_CONTROL_H
 
+/* Only the FMI functions are exported (they are declared visibility("default") by the FMI
+   headers); everything declared here stays inside the shared library, so a host that has
+   symbols of the same names (plain names such as derivatives or outputs) cannot interpose. */
+#if defined(__GNUC__) && !defined(_WIN32)
+#pragma GCC visibility push(hidden)
+#endif
+
+
 /* VelocityLoop: integral(Omega_ref - Omega) dt [rad] and Omega(0) [rad/s] */
 typedef struct {
     double integral;
@@ -22,5 +30,10 @@ double drive_velocity_reference(double v_ref, double alpha, double wheel_radius,
 double first_order_step(double y, double target, double rate, double h);
 /* returns NAN unless accel_pole > 4 kv (model.py raises ValueError) */
 double velocity_loop_closed_form(double t, double step, double kv, double accel_pole);
+
+
+#if defined(__GNUC__) && !defined(_WIN32)
+#pragma GCC visibility pop
+#endif
 
 #endif

@@ -7,6 +7,14 @@
 #ifndef PATH_CONTROLLER_H
 #define PATH_CONTROLLER_H
 
+/* Only the FMI functions are exported (they are declared visibility("default") by the FMI
+   headers); everything declared here stays inside the shared library, so a host that has
+   symbols of the same names (plain names such as derivatives or outputs) cannot interpose. */
+#if defined(__GNUC__) && !defined(_WIN32)
+#pragma GCC visibility push(hidden)
+#endif
+
+
 #define APPROACH_ANGLE (3.14159265358979323846 / 3.0) /* model.APPROACH_ANGLE: 60 degrees */
 
 /* -- model.py ------------------------------------------------------------------------------ */
@@ -53,5 +61,10 @@ PathPoint path_point(const Path *path, double s);
 PathPoint path_project(const Path *path, double x, double y, int has_guess, double s_guess);
 double stop_speed(const Path *path, double s, double v_cruise, double deceleration);
 double lateral_error(const PathPoint *point, double x, double y);
+
+
+#if defined(__GNUC__) && !defined(_WIN32)
+#pragma GCC visibility pop
+#endif
 
 #endif

@@ -9,6 +9,14 @@
 #ifndef TRICYCLE_PLANT_H
 #define TRICYCLE_PLANT_H
 
+/* Only the FMI functions are exported (they are declared visibility("default") by the FMI
+   headers); everything declared here stays inside the shared library, so a host that has
+   symbols of the same names (plain names such as derivatives or outputs) cannot interpose. */
+#if defined(__GNUC__) && !defined(_WIN32)
+#pragma GCC visibility push(hidden)
+#endif
+
+
 #define TP_GRAVITY 9.80665 /* m/s^2, standard gravity */
 #define TP_N_STATES 11
 enum { IX, IY, ITHETA, IALPHA, IV, IALPHA_DOT, II_DRIVE, II_STEER, IB1, IB2, IB3 };
@@ -78,5 +86,10 @@ long advance(double *state, double u_drive, double u_steer, double step, const P
              EtdCoefficients *w_drive, EtdCoefficients *w_steer);
 long substep_count(double step, double max_substep);
 void outputs(const double *state, const PlantParameters *p, PlantOutputs *out);
+
+
+#if defined(__GNUC__) && !defined(_WIN32)
+#pragma GCC visibility pop
+#endif
 
 #endif
