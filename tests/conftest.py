@@ -65,6 +65,7 @@ def run_slave_loop(
     path: dict[str, float] | None = None,
     commands: Callable[[float], dict[str, float]] | None = None,
     with_path: bool = True,
+    edition: str = "python",
 ) -> dict[str, np.ndarray]:
     """Step TricyclePlant, MotorControl (and PathController) as plain Python objects.
 
@@ -77,17 +78,18 @@ def run_slave_loop(
     ``plant``/``motor``/``path`` are parameter values set before initialization. Returns the
     outputs of all slaves (and the motor inputs, prefixed ``in_``) at t_0 .. t_N as arrays,
     with the values seen at t_k (after get-after-set, before the step from t_k).
+
+    ``edition``: which edition of the three components runs (``tests/editions.py``:
+    "python", the slave classes the pythonfmu FMUs run, or "native-fmi2" / "native-fmi3").
     """
-    from wmr_components.motor_control.slave import MotorControl
-    from wmr_components.path_controller.slave import PathController
-    from wmr_components.tricycle_plant.slave import TricyclePlant
+    from editions import make_slave
 
     slaves = {
-        "plant": TricyclePlant(instance_name="plant"),
-        "motor": MotorControl(instance_name="motor"),
+        "plant": make_slave("TricyclePlant", edition, "plant"),
+        "motor": make_slave("MotorControl", edition, "motor"),
     }
     if with_path:
-        slaves["path"] = PathController(instance_name="path")
+        slaves["path"] = make_slave("PathController", edition, "path")
     for key, values in (("plant", plant), ("motor", motor), ("path", path)):
         for name, value in (values or {}).items():
             setattr(slaves[key], name, value)

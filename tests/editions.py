@@ -13,6 +13,7 @@ The Python edition is the slave class itself: the pythonfmu FMU runs exactly tha
 from __future__ import annotations
 
 import atexit
+import contextlib
 import ctypes
 import shutil
 from pathlib import Path
@@ -193,10 +194,9 @@ class NativeSlave:
             fmu.freeInstance()
 
     def __del__(self) -> None:
-        try:
+        # a failed instance cannot be freed more than this
+        with contextlib.suppress(Exception):
             self.free()
-        except Exception:  # noqa: BLE001, S110 - a failed instance cannot be freed more
-            pass
 
 
 def _ports(model_name: str) -> tuple:

@@ -9,10 +9,13 @@ the motor control reads the plant's outputs at t_k (get-after-set) before all sl
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 import pytest
+from conftest import run_slave_loop
+from editions import EDITIONS
 
 from wmr_components.motor_control import model as mc
 from wmr_components.motor_control.slave import PORTS as MOTOR_PORTS
@@ -33,6 +36,13 @@ def steer_accel_per_volt(p: pm.PlantParameters = PLANT) -> float:
     """
     c = pm.derived_constants(p)
     return p.gear_steer**2 * p.torque_constant_steer / (p.resistance_steer * c.steer_inertia)
+
+
+@pytest.fixture(params=EDITIONS)
+def slave_loop(request):
+    """The closed loop of conftest.run_slave_loop on every edition of the components (a test
+    of the motor control is a test of its Python and native editions)."""
+    return functools.partial(run_slave_loop, edition=request.param)
 
 
 B_STEER = steer_accel_per_volt()

@@ -6,10 +6,13 @@ slip in the component shows up as a disagreement.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 import pytest
+from conftest import run_slave_loop
+from editions import EDITIONS, make_slave
 
 from wmr_components.path_controller import model as pc
 from wmr_components.path_controller.slave import PORTS as PATH_PORTS
@@ -20,8 +23,20 @@ L = DEFAULTS["l"]
 V_MIN, ALPHA_MAX = DEFAULTS["v_min"], DEFAULTS["alpha_max"]
 
 
-def controller(**parameters: float) -> PathController:
-    slave = PathController(instance_name="path")
+@pytest.fixture(params=EDITIONS)
+def edition(request) -> str:
+    """Every test of the controller runs on each edition (tests/editions.py)."""
+    return request.param
+
+
+@pytest.fixture
+def slave_loop(edition):
+    """conftest.run_slave_loop on the edition under test."""
+    return functools.partial(run_slave_loop, edition=edition)
+
+
+def controller(edition: str = "python", **parameters: float) -> PathController:
+    slave = make_slave("PathController", edition, "path")
     for name, value in parameters.items():
         setattr(slave, name, value)
     slave.exit_initialization_mode()
@@ -55,9 +70,9 @@ GAIN_CASES = {
 
 
 @pytest.mark.parametrize("case", list(GAIN_CASES))
-def test_alpha_ref_is_eq13(case):
+def test_alpha_ref_is_eq13(case, edition):
     parameters, (kp, k1, k0) = GAIN_CASES[case]
-    slave = controller(**parameters)
+    slave = controller(edition, **parameters)
     rng = np.random.default_rng(13)
     clipped = unclipped = guarded = 0
     for _ in range(200):
@@ -77,8 +92,8 @@ def test_alpha_ref_is_eq13(case):
     assert clipped > 20 and unclipped > 100 and guarded > 10  # every branch was exercised
 
 
-def test_alpha_ref_guard_near_standstill_and_clipping():
-    slave = controller()  # k = 1: kp, k1, k0 = 3, 3, 1
+def test_alpha_ref_guard_near_standstill_and_clipping(edition):
+    slave = controller(edition)  # k = 1: kp, k1, k0 = 3, 3, 1
     e_y, e_theta = 0.002, -0.01
     for v in (0.0, 0.01, -0.03, V_MIN / 2):
         out = evaluate(slave, 0.0, e_y, e_theta, v)
@@ -93,7 +108,7 @@ def test_alpha_ref_guard_near_standstill_and_clipping():
     assert evaluate(slave, 0.0, 0.5, 0.0, 0.167)["alpha_ref"] == -ALPHA_MAX
     assert evaluate(slave, 0.0, -0.5, 0.0, 0.167)["alpha_ref"] == ALPHA_MAX
     # a smaller alpha_max is honoured
-    small = controller(alpha_max=0.1)
+    small = controller(edition, alpha_max=0.1)
     assert evaluate(small, 0.0, 0.5, 0.0, 0.167)["alpha_ref"] == -0.1
 
 
@@ -104,9 +119,9 @@ def test_alpha_ref_guard_near_standstill_and_clipping():
     ("line_x", "line_y", "heading_deg"),
     [(1.0, 2.0, 30.0), (-0.5, 0.3, 135.0), (0.0, 0.0, -90.0), (3.0, -1.0, 200.0)],
 )
-def test_errors_for_shifted_and_rotated_lines(line_x, line_y, heading_deg):
+def test_errors_for_shifted_and_rotated_lines(line_x, line_y, heading_deg, edition):
     heading = math.radians(heading_deg)
-    slave = controller(line_x=line_x, line_y=line_y, line_heading=heading)
+    slave = controller(edition, line_x=line_x, line_y=line_y, line_heading=heading)
     tangent = np.array([math.cos(heading), math.sin(heading)])
     normal = np.array([-math.sin(heading), math.cos(heading)])  # left of the direction
     for e_x, e_y, e_theta in [
@@ -127,9 +142,9 @@ def test_errors_for_shifted_and_rotated_lines(line_x, line_y, heading_deg):
         )
 
 
-def test_heading_error_wraps_into_minus_pi_pi():
+def test_heading_error_wraps_into_minus_pi_pi(edition):
     heading = math.radians(30.0)
-    slave = controller(line_x=1.0, line_y=2.0, line_heading=heading)
+    slave = controller(edition, line_x=1.0, line_y=2.0, line_heading=heading)
     for theta in np.linspace(-20.0, 20.0, 401):
         e_theta = evaluate(slave, 1.0, 2.0, theta, 0.2)["e_theta"]
         assert -math.pi <= e_theta < math.pi
