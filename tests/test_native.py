@@ -35,7 +35,7 @@ from wmr_components.path_controller.model import triple_pole_solution
 from wmr_cosim import build
 from wmr_cosim.build import native
 from wmr_cosim.results import Result
-from wmr_cosim.scenario import load_scenario
+from wmr_cosim.scenario import Scenario, load_scenario
 
 REPO = Path(__file__).resolve().parent.parent
 SCENARIOS = REPO / "scenarios"
@@ -204,6 +204,15 @@ RANDOM_CASES = {
                         {"x": (-1, 1), "y": (-0.5, 0.5), "theta": (-1, 1), "v": (0, 0.3)}),
     "path_circle": ("PathController", {"path_type": 1, "radius": 1.5, "direction": -1}, 1e-2,
                     {"x": (-2, 2), "y": (-1, 3), "theta": (-4, 4), "v": (0.05, 0.3)}),
+    # the curved paths keep the projection as state: inputs near the path, so that the
+    # projection tracks along it (far random jumps would only exercise the global search)
+    "path_figure_eight": ("PathController", {"path_type": 2, "lemniscate_a": 1.5,
+                                             "center_y": 0.5}, 1e-2,
+                          {"x": (-0.05, 0.05), "y": (0.45, 0.55), "theta": (-1, 1),
+                           "v": (0.1, 0.3)}),
+    "path_spline": ("PathController", {"path_type": 3, "waypoints": "0 0; 1 0.2; 2 -0.1; 3 0.5",
+                                       "stop_deceleration": 0.2}, 1e-2,
+                    {"x": (2.4, 3.2), "y": (-0.2, 0.6), "theta": (-1, 1), "v": (0.1, 0.3)}),
 }  # fmt: skip
 
 
@@ -241,29 +250,36 @@ def test_native_agrees_with_python_for_the_inputs_of_fig4(model_name, edition, f
     assert _compare(model_name, edition, parameters, inputs, 1e-3) <= REL
 
 
-def _native_variant(path: Path, folder: Path) -> Path:
-    """A copy of a paper scenario with every instance on its native FMI 2.0 edition."""
-    text = path.read_text()
-    for fmu in NATIVE:
-        text = text.replace(f'fmu = "{fmu}"\n', f'fmu = "{fmu}"\nedition = "native"\n')
-    out = folder / f"{path.stem}_native.toml"
-    out.write_text(text)
-    return out
+def _native(scenario: Scenario) -> Scenario:
+    """The same system with every instance of our components on its native FMI 2.0 edition."""
+    instances = {
+        k: replace(v, edition="native") if v.fmu in NATIVE else v
+        for k, v in scenario.instances.items()
+    }
+    return replace(scenario, instances=instances)
 
 
-def _run(path: Path) -> Result:
-    with load_scenario(path).cosimulation() as sim:
+def _run(scenario: Scenario) -> Result:
+    with scenario.cosimulation() as sim:
         return sim.run()
 
 
-@pytest.mark.parametrize("figure", ["paper_fig3", "paper_fig4", "paper_fig5"])
-def test_closed_loops_of_the_paper_agree_in_our_master(figure, tmp_path, native_fmus, built_fmus):
-    python = _run(SCENARIOS / f"{figure}.toml")
-    ours = _run(_native_variant(SCENARIOS / f"{figure}.toml", tmp_path))
-    assert ours.names == python.names and len(ours) == len(python)
-    for name in python.names:
-        span = np.ptp(python[name]) or 1.0
-        assert np.max(np.abs(ours[name] - python[name])) <= REL * span, name
+# the paper's figures in full; the curved paths of the other scenarios for their first 12 s
+CLOSED_LOOPS = {"paper_fig3": None, "paper_fig4": None, "paper_fig5": None, "circle": 12.0,
+                "figure_eight": 12.0, "waypoints": 12.0}  # fmt: skip
+
+
+@pytest.mark.parametrize("name", list(CLOSED_LOOPS))
+def test_closed_loops_agree_in_our_master(name, native_fmus, built_fmus):
+    python = load_scenario(SCENARIOS / f"{name}.toml")
+    if CLOSED_LOOPS[name] is not None:
+        python = replace(python, stop_time=CLOSED_LOOPS[name])
+    reference = _run(python)
+    ours = _run(_native(python))
+    assert ours.names == reference.names and len(ours) == len(reference)
+    for column in reference.names:
+        span = np.ptp(reference[column]) or 1.0
+        assert np.max(np.abs(ours[column] - reference[column])) <= REL * span, column
 
 
 def _fig4_acceptance(t: np.ndarray, e_y: np.ndarray) -> None:
@@ -298,10 +314,11 @@ def c_host(tmp_path_factory) -> Path:
     return exe
 
 
-def _host_config(scenario_path: Path, folder: Path, stop: float | None = None) -> Path:
+def _host_config(scenario: Scenario | Path, folder: Path, stop: float | None = None) -> Path:
     from test_importers import write_host_config
 
-    scenario = load_scenario(scenario_path)
+    if isinstance(scenario, Path):
+        scenario = load_scenario(scenario)
     if scenario.sources:  # the C host knows constant sources only: Fig. 3's step at t = 0
         from wmr_cosim.sources import Constant
 
@@ -331,7 +348,7 @@ def test_c_host_runs_fig4_on_the_native_fmus_without_python(tmp_path, c_host, na
     result = Result.from_csv(tmp_path / "out.csv")
     _fig4_acceptance(result.time, result["path.e_y"])
     # and it is our master's run
-    reference = _run(FIG4_NATIVE)
+    reference = _run(load_scenario(FIG4_NATIVE))
     assert np.max(np.abs(np.interp(reference.time, result.time, result["path.e_y"])
                          - reference["path.e_y"])) < 1e-12  # fmt: skip
 
@@ -503,11 +520,20 @@ def test_bad_values_are_refused_naming_the_variable(case, edition):
         slave.do_step(0.0, 1e-3)
 
 
+WAYPOINTS = "0 0; 1 0.2; 2 -0.1; 3 0.5; 3.5 1.5"
+
+
 @pytest.mark.parametrize("edition", NATIVE_EDITIONS)
-def test_curved_paths_this_edition_lacks_are_refused_with_a_reason(edition):
+def test_bad_waypoints_are_refused_naming_the_waypoint(edition):
     slave = make_slave("PathController", edition)
-    slave.path_type = 2
-    with pytest.raises(ValueError, match="native edition implements 0 \\(line\\) and 1"):
+    slave.path_type = 3
+    slave.waypoints = "x,y; 0 0; 1 zero"
+    with pytest.raises(ValueError, match="waypoint '1 zero': expected two numbers"):
+        slave.exit_initialization_mode()
+    slave = make_slave("PathController", edition)
+    slave.path_type = 3
+    slave.waypoints = "0 0; 0 0; 1 1"
+    with pytest.raises(ValueError, match="waypoints 1 and 2 coincide"):
         slave.exit_initialization_mode()
 
 
@@ -539,7 +565,7 @@ def sanitized_host(tmp_path_factory) -> Path:
 def test_sanitized_c_host_runs_the_paper_figures_clean(figure, tmp_path, sanitized_host,
                                                        native_fmus):  # fmt: skip
     """The host and the FMUs' own binaries (rebuilt from their sources/) with ASan + UBSan."""
-    scenario = _native_variant(SCENARIOS / f"{figure}.toml", tmp_path)
+    scenario = _native(load_scenario(SCENARIOS / f"{figure}.toml"))
     config = _host_config(scenario, tmp_path / "fmus")
     for unzipdir in (tmp_path / "fmus").iterdir():
         if not unzipdir.is_dir():

@@ -116,6 +116,7 @@ wmr_instance *wmr_new(const char *name, wmr_logger log, void *env, int logging_o
 void wmr_free(wmr_instance *w) {
     size_t i;
     if (!w) return;
+    if (w->comp->release) w->comp->release(w);
     if (w->str)
         for (i = 0; i < w->comp->n_vars; i++) free(w->str[i]);
     free(w->str);
@@ -421,6 +422,7 @@ int wmr_snapshot_restore(wmr_instance *w, const wmr_snapshot *s) {
     w->outputs_valid = s->outputs_valid;
     w->failed = s->failed;
     w->time = s->time;
+    if (w->comp->restored) w->comp->restored(w);
     return WMR_OK;
 }
 

@@ -67,6 +67,11 @@ typedef struct {
     void (*outputs)(struct wmr_instance *w);
     /* Advance the internal state over one communication step (Python: _step). */
     int (*step)(struct wmr_instance *w, double t, double h);
+    /* Optional (NULL: none). After a saved FMU state was restored into the instance: rebuild
+       what is derived from the parameters and kept outside the state (Python:
+       _restore_internal_state). On wmr_free: release that (the instance's aux). */
+    void (*restored)(struct wmr_instance *w);
+    void (*release)(struct wmr_instance *w);
     /* Model Exchange (n_states == 0: co-simulation only) */
     size_t n_states;
     size_t n_event_indicators;
@@ -94,6 +99,7 @@ typedef struct wmr_instance {
     double *v;   /* values by value reference (Real and Integer) */
     char **str;  /* String values by value reference (NULL for other types) */
     void *state; /* the component's internal state, comp->state_size bytes */
+    void *aux;   /* the component's data derived from parameters (not in FMU states) */
     int initialized;
     int outputs_valid;
     int failed; /* an error in doStep: the instance refuses further steps until reset */

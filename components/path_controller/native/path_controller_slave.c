@@ -4,18 +4,42 @@
  * VR_* and the variable table: path_controller_vars.h, generated at build time from the Port
  * table of ../slave.py.
  *
- * This edition implements path_type 0 (the paper's straight line) and 1 (circle); the
- * figure-eight (2) and the waypoint spline (3) are refused with a message that says so (use
- * the Python edition for them).
+ * All four paths of the Python edition: 0 the paper's line, 1 circle, 2 figure-eight, 3 spline
+ * through waypoints (inline or from a file).
  */
+#include <ctype.h>
 #include <math.h>
 #include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
 
 #include "path_controller.h"
 #include "path_controller_vars.h"
 #include "wmr_core.h"
 
 #define PI 3.14159265358979323846
+
+/* Python's text.strip() != "" */
+static int has_text(const char *text) {
+    if (!text) return 0;
+    for (; *text; text++)
+        if (!isspace((unsigned char)*text)) return 1;
+    return 0;
+}
+
+/* Python's text.strip(), malloc'ed */
+static char *strip_copy(const char *text) {
+    const char *end;
+    char *out;
+    while (*text && isspace((unsigned char)*text)) text++;
+    end = text + strlen(text);
+    while (end > text && isspace((unsigned char)end[-1])) end--;
+    out = (char *)malloc((size_t)(end - text) + 1);
+    if (!out) return NULL;
+    memcpy(out, text, (size_t)(end - text));
+    out[end - text] = '\0';
+    return out;
+}
 
 typedef struct {
     PathGains gains;
@@ -24,11 +48,43 @@ typedef struct {
     double s;  /* arc length of the last committed projection */
 } PathState;
 
+/* The path's tables live in the instance's aux (derived from the parameters, rebuilt with
+   them, not part of a saved FMU state). */
+static PathTables *tables_of(wmr_instance *w) {
+    if (!w->aux) w->aux = calloc(1, sizeof(PathTables));
+    return (PathTables *)w->aux;
+}
+
+static int spline_from_parameters(wmr_instance *w, Path *path, PathTables *tables, char *why,
+                                  unsigned long size) {
+    const char *inline_points = w->str[VR_waypoints], *file = w->str[VR_waypoints_file];
+    double *xy = NULL;
+    long n = 0;
+    int status;
+    char *trimmed = NULL;
+    if (has_text(inline_points)) {
+        status = parse_waypoints(inline_points, &xy, &n, why, size);
+    } else if (has_text(file)) {
+        trimmed = strip_copy(file);
+        status = trimmed ? read_waypoints(trimmed, &xy, &n, why, size) : -1;
+        free(trimmed);
+    } else {
+        snprintf(why, size, "path_type 3 (spline) needs waypoints or waypoints_file");
+        return -1;
+    }
+    if (status == 0) status = path_spline(path, tables, xy, n, why, size);
+    free(xy);
+    return status;
+}
+
 /* tracking.make_path: the path described by the parameters, errors naming the FMU */
 static int make_path(wmr_instance *w, Path *path) {
     const double *v = w->v;
     double type = v[VR_path_type];
-    char why[512];
+    PathTables *tables = tables_of(w);
+    char why[1024];
+    int status;
+    if (!tables) return wmr_fail(w, "PathController: out of memory");
     if (!isfinite(v[VR_stop_deceleration]) || v[VR_stop_deceleration] <= 0.0)
         return wmr_fail(w, "PathController: parameter stop_deceleration = %.17g: must be > 0",
                         v[VR_stop_deceleration]);
@@ -36,20 +92,20 @@ static int make_path(wmr_instance *w, Path *path) {
         path_line(path, v[VR_line_x], v[VR_line_y], v[VR_line_heading]);
         return 0;
     }
-    if (type == PATH_CIRCLE) {
-        if (path_circle(path, v[VR_center_x], v[VR_center_y], v[VR_radius],
-                        (int)v[VR_direction], why, sizeof why) != 0)
-            return wmr_fail(w, "PathController: parameter %s", why);
-        return 0;
-    }
-    if (type == PATH_FIGURE_EIGHT || type == PATH_SPLINE)
+    if (type == PATH_CIRCLE)
+        status = path_circle(path, v[VR_center_x], v[VR_center_y], v[VR_radius],
+                             (int)v[VR_direction], why, sizeof why);
+    else if (type == PATH_FIGURE_EIGHT)
+        status = path_lemniscate(path, tables, v[VR_lemniscate_a], v[VR_center_x],
+                                 v[VR_center_y], (int)v[VR_direction], why, sizeof why);
+    else if (type == PATH_SPLINE)
+        status = spline_from_parameters(w, path, tables, why, sizeof why);
+    else
         return wmr_fail(w,
-                        "PathController: parameter path_type = %g: the native edition "
-                        "implements 0 (line) and 1 (circle) only; use the python edition for "
-                        "the figure-eight and the spline",
+                        "PathController: parameter path_type = %g: expected one of [0, 1, 2, 3]",
                         type);
-    return wmr_fail(w, "PathController: parameter path_type = %g: expected one of [0, 1, 2, 3]",
-                    type);
+    if (status != 0) return wmr_fail(w, "PathController: parameter %s", why);
+    return 0;
 }
 
 static int path_setup(wmr_instance *w) {
@@ -90,7 +146,7 @@ static int path_setup(wmr_instance *w) {
    arc length (so setting an input back restores the outputs bit for bit) */
 static PathPoint locate(const wmr_instance *w) {
     const PathState *st = (const PathState *)w->state;
-    return path_project(&st->path, w->v[VR_x], w->v[VR_y], st->has_s, st->s);
+    return path_project(&st->path, w->v[VR_x], w->v[VR_y], st->has_s, st->s, w->v[VR_theta]);
 }
 
 static void path_outputs(wmr_instance *w) {
@@ -135,6 +191,23 @@ static int path_step(wmr_instance *w, double t, double h) {
     return 0;
 }
 
+/* _restore_internal_state: the path again from the restored parameters, the tracker kept */
+static void path_restored(wmr_instance *w) {
+    PathState *st = (PathState *)w->state;
+    int has_s = st->has_s;
+    double s = st->s;
+    if (path_setup(w) == 0) {
+        st->has_s = has_s;
+        st->s = s;
+    }
+}
+
+static void path_release(wmr_instance *w) {
+    if (w->aux) path_tables_free((PathTables *)w->aux);
+    free(w->aux);
+    w->aux = NULL;
+}
+
 const wmr_component WMR_COMPONENT = {
     .model_name = "PathController",
     .token = WMR_TOKEN,
@@ -144,4 +217,6 @@ const wmr_component WMR_COMPONENT = {
     .setup = path_setup,
     .outputs = path_outputs,
     .step = path_step,
+    .restored = path_restored,
+    .release = path_release,
 };
