@@ -54,3 +54,13 @@ def test_model_description_carries_units_and_dependencies(built_fmus):
         if port.causality == "output":
             declared = {names[int(i) - 1] for i in outputs[port.name].split()}
             assert declared == set(port.depends_on), port.name
+
+
+def test_without_a_c_compiler_the_build_says_so_in_one_line(tmp_path, monkeypatch):
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+    lines: list[str] = []
+    reports = build.build(["MotorControl"], dest=tmp_path, log=lines.append,
+                          editions=[("native", "2.0"), ("native", "3.0")])  # fmt: skip
+    assert reports == []
+    assert len(lines) == 1 and "no C compiler found" in lines[0]  # one line for both
+    assert not (tmp_path / "native").exists()

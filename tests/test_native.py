@@ -592,3 +592,4 @@ def _source_files(unzipdir: Path) -> list:
 
     root = ET.parse(unzipdir / "modelDescription.xml").getroot()
     return root.findall("CoSimulation/SourceFiles/File")
+

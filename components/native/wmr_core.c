@@ -56,9 +56,13 @@ int wmr_require_nonnegative(wmr_instance *w, unsigned vr) {
 
 int wmr_require_choice(wmr_instance *w, unsigned vr, int lo, int hi) {
     double value = w->v[vr];
-    if (!(value >= lo && value <= hi && value == floor(value)))
+    if (!(value >= lo && value <= hi && value == floor(value))) {
+        if (hi == lo + 1) /* Python's _require_choice: "must be 0 or 1" */
+            return wmr_fail(w, "%s: parameter %s = %.17g: must be %d or %d", w->comp->model_name,
+                            w->comp->vars[vr].name, value, lo, hi);
         return wmr_fail(w, "%s: parameter %s = %.17g: must be an integer from %d to %d",
                         w->comp->model_name, w->comp->vars[vr].name, value, lo, hi);
+    }
     return 0;
 }
 

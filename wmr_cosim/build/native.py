@@ -596,6 +596,9 @@ def build_one(model_name: str, fmi_version: str, dest: Path, compiler: str) -> P
     return final
 
 
+_REPORTED_NO_COMPILER: set[Path] = set()
+
+
 def _builder(fmi_version: str) -> Callable[..., list[BuildReport]]:
     def build_all(
         names: list[str], dest: Path, force: bool, log: Callable[[str], None] | None
@@ -605,8 +608,13 @@ def _builder(fmi_version: str) -> Callable[..., list[BuildReport]]:
             return []
         compiler = find_compiler()
         if compiler is None:
-            if log:
-                log(f"native FMI {fmi_version} editions: no C compiler found (set CC); skipped")
+            # one line per destination, for both FMI versions
+            if log and Path(dest) not in _REPORTED_NO_COMPILER:
+                log(
+                    "native editions: no C compiler found (cc, gcc or $CC); "
+                    "building the Python editions only"
+                )
+            _REPORTED_NO_COMPILER.add(Path(dest))
             return []
         reports = []
         for name in wanted:
