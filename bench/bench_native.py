@@ -37,7 +37,7 @@ from common import write_json
 
 from wmr_cosim import build
 from wmr_cosim.build import native
-from wmr_cosim.master import CoSimulation
+from wmr_cosim.engine.master import CoSimulation
 from wmr_cosim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent

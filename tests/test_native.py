@@ -34,7 +34,7 @@ from editions import NATIVE_EDITIONS, make_slave, native_fmu
 from wmr_components.path_controller.model import triple_pole_solution
 from wmr_cosim import build
 from wmr_cosim.build import native
-from wmr_cosim.results import Result
+from wmr_cosim.engine.results import Result
 from wmr_cosim.scenario import Scenario, load_scenario
 
 REPO = Path(__file__).resolve().parent.parent
@@ -320,7 +320,7 @@ def _host_config(scenario: Scenario | Path, folder: Path, stop: float | None = N
     if isinstance(scenario, Path):
         scenario = load_scenario(scenario)
     if scenario.sources:  # the C host knows constant sources only: Fig. 3's step at t = 0
-        from wmr_cosim.sources import Constant
+        from wmr_cosim.engine.sources import Constant
 
         scenario = replace(scenario, sources={k: Constant(0.5) for k in scenario.sources})
     if stop is not None:

@@ -36,17 +36,17 @@ from pathlib import Path
 from xml.dom.minidom import parseString
 from xml.etree import ElementTree as ET
 
-from wmr_cosim.build import (
+from wmr_cosim.build.catalog import (
     BUILD_INFO,
     COMPONENTS,
     COMPONENTS_DIR,
-    BuildError,
     BuildReport,
     built_hash,
     fmu_path,
     source_hash,
 )
 from wmr_cosim.build.model_description import UNITS
+from wmr_cosim.errors import BuildError
 
 NATIVE_DIR = COMPONENTS_DIR / "native"
 CORE_SOURCES = ("wmr_core.h", "wmr_core.c")
@@ -491,7 +491,7 @@ def _pretty(root: ET.Element) -> bytes:
 
 
 # -- the build -------------------------------------------------------------------------------------
-def component_sources(model_name: str) -> list[Path]:
+def native_sources(model_name: str) -> list[Path]:
     """The hand-written C files of a component's native edition (its own and the core's)."""
     package = COMPONENTS[model_name][0]
     own = sorted((COMPONENTS_DIR / package / "native").glob("*.[ch]"))
@@ -515,7 +515,7 @@ def find_compiler() -> str | None:
 
 def native_hash(model_name: str, fmi_version: str) -> str:
     """Hash of everything that goes into a native FMU (the stamp in the FMU)."""
-    extra = [*component_sources(model_name), NATIVE_DIR / FMI_SOURCES[fmi_version]]
+    extra = [*native_sources(model_name), NATIVE_DIR / FMI_SOURCES[fmi_version]]
     extra += [fmi_header_dir() / h for h in FMI_HEADERS[fmi_version]]
     extra.append(Path(__file__).resolve())
     digest = hashlib.sha256(source_hash(model_name, extra).encode())
@@ -540,7 +540,7 @@ def stage_sources(model_name: str, fmi_version: str, token: str, into: Path) -> 
     """Write the FMU's ``sources/`` into ``into``; returns the C files to compile (names)."""
     package = COMPONENTS[model_name][0]
     into.mkdir(parents=True, exist_ok=True)
-    for src in [*component_sources(model_name), NATIVE_DIR / FMI_SOURCES[fmi_version]]:
+    for src in [*native_sources(model_name), NATIVE_DIR / FMI_SOURCES[fmi_version]]:
         shutil.copy2(src, into / src.name)
     for header in FMI_HEADERS[fmi_version]:
         shutil.copy2(fmi_header_dir() / header, into / header)
