@@ -37,7 +37,7 @@ from common import write_json
 
 from wmr_cosim import build
 from wmr_cosim.build import native
-from wmr_cosim.engine.master import CoSimulation
+from wmr_cosim.engine.algorithms import FixedStep
 from wmr_cosim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -69,8 +69,8 @@ _LOOP_TIME: list[float] = []
 
 
 def _timed_loop(original):
-    """Wrap CoSimulation._loop to measure the stepping loop alone (no extraction, loading,
-    instantiation, initialization or teardown)."""
+    """Wrap the fixed-step algorithm's run() to measure the stepping loop alone (no
+    extraction, loading, instantiation, initialization or teardown)."""
 
     def loop(self, *args, **kwargs):
         t = time.perf_counter()
@@ -82,7 +82,7 @@ def _timed_loop(original):
     return loop
 
 
-CoSimulation._loop = _timed_loop(CoSimulation._loop)
+FixedStep.run = _timed_loop(FixedStep.run)
 
 
 def master(path: Path) -> float:
