@@ -78,10 +78,14 @@ def test_info_shows_execution_order():
 
 def test_validate_is_clean():
     from wmr_cosim.build import COMPONENTS
+    from wmr_cosim.build.native import NATIVE_SPECS, find_compiler
 
     proc = cli("validate")
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert proc.stdout.count("no problems found") == len(COMPONENTS) >= 3
+    # every edition built here: the Python ones, and the native FMI 2.0 and 3.0 ones where a
+    # C compiler is found
+    native = 2 * len(NATIVE_SPECS) if find_compiler() else 0
+    assert proc.stdout.count("no problems found") == len(COMPONENTS) + native >= 3
 
 
 def test_monolithic_run(tmp_path):

@@ -89,9 +89,20 @@ def unzip_root(tmp_path) -> Iterator[Path]:
     shutil.rmtree(root, ignore_errors=True)
 
 
+@pytest.fixture(scope="module", params=["python", "native-fmi2"])
+def fmus(request, built_fmus) -> dict[str, Path]:
+    """The three FMUs of one edition (every test of this module runs on each FMI 2.0
+    edition: the pythonfmu FMUs and the native C FMUs; tests/editions.py)."""
+    if request.param == "python":
+        return built_fmus
+    from editions import native_fmu
+
+    return {name: native_fmu(name, request.param) for name in NAMES}
+
+
 @pytest.fixture(scope="module")
-def descriptions(built_fmus):
-    return {name: fmpy.read_model_description(str(built_fmus[name])) for name in NAMES}
+def descriptions(fmus):
+    return {name: fmpy.read_model_description(str(fmus[name])) for name in NAMES}
 
 
 # --- FMI helpers used in the child processes -----------------------------------------------
@@ -158,16 +169,16 @@ def instances(paths: dict[str, str], unzip_root: str, *names: str) -> Iterator[l
                 inst.fmu.freeInstance()
 
 
-def _paths(built_fmus) -> dict[str, str]:
-    return {name: str(path) for name, path in built_fmus.items() if name in NAMES}
+def _paths(fmus) -> dict[str, str]:
+    return {name: str(path) for name, path in fmus.items() if name in NAMES}
 
 
 # --- 1. model descriptions (no binary loaded) ----------------------------------------------
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_model_description_is_valid_and_complete(built_fmus, descriptions, name):
-    assert validate_fmu(str(built_fmus[name])) == []
+def test_model_description_is_valid_and_complete(fmus, descriptions, name):
+    assert validate_fmu(str(fmus[name])) == []
     md = descriptions[name]
     assert md.fmiVersion == "2.0" and md.coSimulation is not None
     assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
@@ -206,10 +217,10 @@ def _simulate(path: str, kwargs: dict):
     return fmpy.simulate_fmu(path, **kwargs)
 
 
-def test_plant_alone_speeds_up_under_constant_voltage(built_fmus):
+def test_plant_alone_speeds_up_under_constant_voltage(fmus):
     res = isolated(
         _simulate,
-        str(built_fmus["TricyclePlant"]),
+        str(fmus["TricyclePlant"]),
         {
             "start_values": {"u_drive": 5.0},
             "stop_time": 1.0,
@@ -234,7 +245,7 @@ def test_plant_alone_speeds_up_under_constant_voltage(built_fmus):
     assert np.max(np.abs(v - np.array(expected))) <= 1e-12
 
 
-def test_path_controller_alone_with_input_signals(built_fmus):
+def test_path_controller_alone_with_input_signals(fmus):
     t = np.arange(201) * 0.01
     names = ("x", "y", "theta", "v")
     signals = np.zeros(len(t), dtype=[("time", float)] + [(n, float) for n in names])
@@ -246,7 +257,7 @@ def test_path_controller_alone_with_input_signals(built_fmus):
     k = 1.5
     res = isolated(
         _simulate,
-        str(built_fmus["PathController"]),
+        str(fmus["PathController"]),
         {
             "start_values": {"k": k},
             "input": signals,
@@ -268,12 +279,12 @@ def test_path_controller_alone_with_input_signals(built_fmus):
     assert np.any(res["v"] < 0.05)  # ... and the guard was active for a while
 
 
-def test_motor_control_alone_with_constant_inputs(built_fmus):
+def test_motor_control_alone_with_constant_inputs(fmus):
     """Constant measurements, no plant: eq. (7) integrates a constant error into a ramp."""
     v_ref, alpha, alpha_ref = 1e-4, 0.2, 0.2005
     res = isolated(
         _simulate,
-        str(built_fmus["MotorControl"]),
+        str(fmus["MotorControl"]),
         {
             "start_values": {"v_ref": v_ref, "alpha": alpha, "alpha_ref": alpha_ref},
             "stop_time": 1.0,
@@ -339,8 +350,8 @@ def _fmi_loop(paths: dict[str, str], unzip_root: str, n_steps: int):
     return rec, run_slave_loop(n_steps * H, plant=FIG4_PLANT)
 
 
-def test_three_fmus_in_one_process_match_the_plain_python_loop(built_fmus, unzip_root):
-    rec, ref = isolated(_fmi_loop, _paths(built_fmus), str(unzip_root), 500)
+def test_three_fmus_in_one_process_match_the_plain_python_loop(fmus, unzip_root):
+    rec, ref = isolated(_fmi_loop, _paths(fmus), str(unzip_root), 500)
     for name in rec:
         # same code and the same doubles through ctypes: identical (1e-12 allowed)
         assert np.max(np.abs(rec[name] - ref[name])) <= 1e-12, name
@@ -373,7 +384,7 @@ def _twice(path: str, unzip_root: str) -> bool:
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_same_fmu_twice_in_one_process(built_fmus, unzip_root, name):
+def test_same_fmu_twice_in_one_process(fmus, unzip_root, name):
     """Two instances of one FMU alive in one process (FMI 2.0 allows it; the FMUs do not
     declare canBeInstantiatedOnlyOncePerProcess).
 
@@ -382,7 +393,7 @@ def test_same_fmu_twice_in_one_process(built_fmus, unzip_root, name):
     holds no reference to its globals lost its module dict at the first instantiation and
     the second one crashed (or spun forever).
     """
-    assert isolated(_twice, str(built_fmus[name]), str(unzip_root)) is True
+    assert isolated(_twice, str(fmus[name]), str(unzip_root)) is True
 
 
 # --- 4. FMU state, serialization, reset ----------------------------------------------------
@@ -444,10 +455,8 @@ def _state_replay(path: str, unzip_root: str, name: str):
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_get_set_and_serialized_fmu_state_replay_bit_identically(built_fmus, unzip_root, name):
-    first, again, from_blob, size = isolated(
-        _state_replay, str(built_fmus[name]), str(unzip_root), name
-    )
+def test_get_set_and_serialized_fmu_state_replay_bit_identically(fmus, unzip_root, name):
+    first, again, from_blob, size = isolated(_state_replay, str(fmus[name]), str(unzip_root), name)
     assert np.ptp(first, axis=0).max() > 0.0  # outputs change over those steps
     assert np.array_equal(first, again)
     assert size > 0 and np.array_equal(first, from_blob)
@@ -465,8 +474,8 @@ def _reset_rerun(path: str, unzip_root: str, name: str):
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_reset_and_rerun_is_bit_identical(built_fmus, unzip_root, name):
-    first, second = isolated(_reset_rerun, str(built_fmus[name]), str(unzip_root), name)
+def test_reset_and_rerun_is_bit_identical(fmus, unzip_root, name):
+    first, second = isolated(_reset_rerun, str(fmus[name]), str(unzip_root), name)
     assert np.ptp(first, axis=0).max() > 0.0
     assert np.array_equal(first, second)
 
@@ -522,7 +531,7 @@ def _observe(path: str, unzip_root: str, name: str, case: int):
 
 
 @pytest.fixture(scope="module")
-def dependencies(built_fmus, descriptions, tmp_path_factory):
+def dependencies(fmus, descriptions, tmp_path_factory):
     """name -> (declared, observed): output -> set of inputs; observed is the union over the
     operating points (steer_mode 0 and 1 for the motor control)."""
     root = tmp_path_factory.mktemp("deps")
@@ -537,7 +546,7 @@ def dependencies(built_fmus, descriptions, tmp_path_factory):
         observed = {o: set() for o in declared}
         for case in range(len(DEPENDENCY_CASES[name])):
             base, seen, restored = isolated(
-                _observe, str(built_fmus[name]), str(root / f"{name}{case}"), name, case
+                _observe, str(fmus[name]), str(root / f"{name}{case}"), name, case
             )
             assert restored, name
             if name == "MotorControl":

@@ -7,11 +7,11 @@ import math
 
 import numpy as np
 import pytest
+from editions import EDITIONS, make_slave
 from scipy.integrate import solve_ivp
 from scipy.optimize import fsolve
 
 from wmr_components.tricycle_plant import model
-from wmr_components.tricycle_plant.slave import TricyclePlant
 
 P0 = model.PlantParameters()
 C0 = model.derived_constants(P0)
@@ -72,15 +72,20 @@ def test_steady_speed_under_load_is_the_force_balance():
     assert v * n / r == pytest.approx(omega, rel=1e-9)
 
 
-def test_the_slave_applies_its_load_force_input():
-    slave = TricyclePlant(instance_name="plant")
+@pytest.mark.parametrize("edition", EDITIONS)
+def test_the_slave_applies_its_load_force_input(edition):
+    """On every edition (tests/editions.py): the step is model.advance with the load."""
+    slave = make_slave("TricyclePlant", edition, "plant")
     slave.v0 = 0.3
     slave.exit_initialization_mode()
-    start = list(slave._state)
+    start = model.initial_state(P0, v0=0.3)
+    assert [slave._output(n) for n in model.STATE_NAMES] == start
     slave.u_drive, slave.load_force = 4.0, 12.0
+    slave._output_cache = None
     slave.do_step(0.0, 0.01)
-    assert slave._state == model.advance(start, 4.0, 0.0, 0.01, P0, C0, load_force=12.0)
-    assert slave._state != model.advance(start, 4.0, 0.0, 0.01, P0, C0)
+    state = [slave._output(n) for n in model.STATE_NAMES]
+    assert state == model.advance(start, 4.0, 0.0, 0.01, P0, C0, load_force=12.0)
+    assert state != model.advance(start, 4.0, 0.0, 0.01, P0, C0)
 
 
 def test_load_force_opposes_motion_in_either_direction():
