@@ -592,4 +592,3 @@ def _source_files(unzipdir: Path) -> list:
 
     root = ET.parse(unzipdir / "modelDescription.xml").getroot()
     return root.findall("CoSimulation/SourceFiles/File")
-
