@@ -5,10 +5,10 @@ a row every 10 ms), alternating so that machine noise hits all alike, medians co
 
 - ``python_master``: our master on the pythonfmu FMI 2.0 editions;
 - ``native_master``: our master on the native FMI 2.0 editions (paper_fig4_native.toml);
-- ``cffi_floor``: the least a Python master must do on the native FMUs: the C host's loop
-  (tests/c_host/cosim_host.c, the same calls in the same order as our master) written in
-  Python with cffi function pointers and preallocated buffers, one fmi2SetReal, fmi2DoStep
-  and fmi2GetReal per instance and step, a row copied every 10 ms;
+- ``cffi_floor``: the least a Python master must do on the native FMUs: the project's call
+  floor (``CallFloor`` of bench_fmi_cost.py) on paper_fig4_native.toml, one fmi2SetReal,
+  fmi2DoStep and fmi2GetReal per due instance through the master's cffi pointers, no checks
+  and no recording;
 - ``c_host``: the native FMUs in the project's C host (the floor without Python), started
   as a process from an empty environment.
 
@@ -31,8 +31,8 @@ import tempfile
 import time
 from pathlib import Path
 
-import cffi
 import numpy as np
+from bench_fmi_cost import CallFloor
 from common import write_json
 
 from wmr_cosim import build
@@ -44,26 +44,6 @@ ROOT = Path(__file__).resolve().parent.parent
 FIG4 = ROOT / "scenarios" / "paper_fig4.toml"
 FIG4_NATIVE = ROOT / "scenarios" / "paper_fig4_native.toml"
 C_HOST = ROOT / "tests" / "c_host" / "cosim_host.c"
-
-FFI = cffi.FFI()
-FFI.cdef(
-    """
-    typedef struct { void *logger; void *allocateMemory; void *freeMemory;
-                     void *stepFinished; void *componentEnvironment; } fmi2CallbackFunctions;
-    void *fmi2Instantiate(const char *, int, const char *, const char *,
-                          const fmi2CallbackFunctions *, int, int);
-    int fmi2SetupExperiment(void *, int, double, double, int, double);
-    int fmi2EnterInitializationMode(void *);
-    int fmi2ExitInitializationMode(void *);
-    int fmi2SetReal(void *, const unsigned int *, size_t, const double *);
-    int fmi2GetReal(void *, const unsigned int *, size_t, double *);
-    int fmi2SetInteger(void *, const unsigned int *, size_t, const int *);
-    int fmi2DoStep(void *, double, double, int);
-    int fmi2Terminate(void *);
-    void fmi2FreeInstance(void *);
-    """
-)
-
 
 _LOOP_TIME: list[float] = []
 
@@ -83,6 +63,7 @@ def _timed_loop(original):
 
 
 FixedStep.run = _timed_loop(FixedStep.run)
+CallFloor.run = _timed_loop(CallFloor.run)
 
 
 def master(path: Path) -> float:
@@ -103,112 +84,15 @@ def host_config(folder: Path) -> Path:
     return config
 
 
-def cffi_floor(config: Path) -> float:
-    """The C host's loop in Python over cffi pointers (see the module docstring); returns the
-    time of the stepping loop [s].
-
-    As in our master, every instance's outputs are read by one fmi2GetReal straight into the
-    value table (its slots are consecutive), its inputs gathered element by element from the
-    table into one buffer for one fmi2SetReal, and a row copied every record interval.
-    """
-    lines = [ln.split() for ln in config.read_text().splitlines() if ln and ln[0] != "#"]
-    head = {ln[0]: ln[1:] for ln in lines if ln[0] in ("t0", "step", "steps", "record_every",
-                                                       "slots", "order")}  # fmt: skip
-    t0, h = float(head["t0"][0]), float(head["step"][0])
-    steps, every = int(head["steps"][0]), int(head["record_every"][0])
-    order = [int(i) for i in head["order"]]
-    n_slots = int(head["slots"][0])
-    table = np.zeros(n_slots)
-    state = FFI.cast("double *", table.ctypes.data)
-    callbacks = FFI.new("fmi2CallbackFunctions *")
-    inst = []
-    for ln in lines:
-        if ln[0] == "instance":
-            name, multiple, guid, model_id, unzipdir, uri = ln[1:]
-            lib = FFI.dlopen(str(Path(unzipdir) / "binaries" / "linux64" / f"{model_id}.so"))
-            c = lib.fmi2Instantiate(name.encode(), 1, guid.encode(), uri.encode(), callbacks,
-                                    0, 0)  # fmt: skip
-            inst.append({"lib": lib, "c": c, "m": int(multiple), "par": [], "in": [],
-                         "out": []})  # fmt: skip
-        elif ln[0] == "param":
-            inst[int(ln[1])]["par"].append((ln[2], int(ln[3]), float(ln[4])))
-        elif ln[0] == "read":
-            inst[int(ln[1])]["out"].append((int(ln[2]), int(ln[3])))
-        elif ln[0] in ("feed", "const"):
-            inst[int(ln[1])]["in"].append((int(ln[2]), ln[0], float(ln[3])))
-    for s in inst:
-        lib, c = s["lib"], s["c"]
-        lib.fmi2SetupExperiment(c, 0, 0.0, t0, 0, 0.0)
-        lib.fmi2EnterInitializationMode(c)
-        for kind, vr, value in s["par"]:
-            ref = FFI.new("unsigned int[1]", [vr])
-            if kind == "R":
-                lib.fmi2SetReal(c, ref, 1, FFI.new("double[1]", [value]))
-            else:
-                lib.fmi2SetInteger(c, ref, 1, FFI.new("int[1]", [int(value)]))
-    for s in inst:
-        s["lib"].fmi2ExitInitializationMode(s["c"])
-        slots = [slot for _, slot in s["out"]]
-        assert slots == list(range(slots[0], slots[0] + len(slots))), "outputs not consecutive"
-        s["in_vr"] = FFI.new("unsigned int[]", [vr for vr, _, _ in s["in"]] or [0])
-        s["in_buf"] = FFI.new("double[]", [v for _, _, v in s["in"]] or [0.0])
-        s["feeds"] = [(k, int(v)) for k, (_, kind, v) in enumerate(s["in"]) if kind == "feed"]
-        s["out_vr"] = FFI.new("unsigned int[]", [vr for vr, _ in s["out"]])
-        s["out_at"] = state + slots[0]
-
-    def put(s):
-        buf = s["in_buf"]
-        for k, slot in s["feeds"]:
-            buf[k] = state[slot]
-        s["lib"].fmi2SetReal(s["c"], s["in_vr"], len(s["in"]), buf)
-
-    for s in inst:
-        s["lib"].fmi2GetReal(s["c"], s["out_vr"], len(s["out"]), s["out_at"])
-    for i in order:
-        put(inst[i])
-        inst[i]["lib"].fmi2GetReal(inst[i]["c"], inst[i]["out_vr"], len(inst[i]["out"]),
-                                   inst[i]["out_at"])  # fmt: skip
-    rows = np.zeros((steps // every + 2, n_slots))
-    plan = [
-        (s["lib"].fmi2SetReal, s["lib"].fmi2DoStep, s["lib"].fmi2GetReal, s["c"], s["m"],
-         s["feeds"], s["in_vr"], s["in_buf"], len(s["in"]), s["out_vr"], s["out_at"],
-         len(s["out"]))
-        for s in (inst[i] for i in order)
-    ]  # fmt: skip
-    row = 0
-    start = time.perf_counter()
-    for n in range(steps):
-        t = t0 + n * h
-        for (
-            set_real,
-            do_step,
-            get_real,
-            c,
-            m,
-            feeds,
-            in_vr,
-            buf,
-            n_in,
-            vr,
-            out,
-            n_out,
-        ) in plan:
-            if n % m:
-                continue
-            for k, slot in feeds:
-                buf[k] = state[slot]
-            set_real(c, in_vr, n_in, buf)
-            do_step(c, t, m * h, 1)
-            get_real(c, vr, n_out, out)
-        if (n + 1) % every == 0:
-            table[0] = t0 + (n + 1) * h
-            row += 1
-            rows[row] = table
-    loop = time.perf_counter() - start
-    for s in inst:
-        s["lib"].fmi2Terminate(s["c"])
-        s["lib"].fmi2FreeInstance(s["c"])
-    return loop
+def cffi_floor(path: Path) -> float:
+    """The project's call floor (``CallFloor`` of bench/bench_fmi_cost.py, an algorithm of the
+    engine: the master's loading and initialization, then one fmi2SetReal, fmi2DoStep and
+    fmi2GetReal per due instance through the same cffi pointers, no checks, no recording);
+    returns the time of its loop [s]."""
+    with load_scenario(path).cosimulation(rebuild=False) as sim:
+        sim.algorithm = CallFloor()
+        sim.run()
+    return _LOOP_TIME.pop()
 
 
 def run_c_host(exe: Path, config: Path, out: Path) -> float:
@@ -253,7 +137,7 @@ def main() -> None:
         runs = {
             "python_master": lambda: master(FIG4),
             "native_master": lambda: master(FIG4_NATIVE),
-            "cffi_floor": lambda: cffi_floor(config),
+            "cffi_floor": lambda: cffi_floor(FIG4_NATIVE),
             "c_host": lambda: run_c_host(exe, config, work / "out.csv"),
         }
         samples: dict[str, list[float]] = {k: [] for k in runs}
