@@ -43,7 +43,7 @@ import pytest
 from wmr_cosim.build import hostenv
 from wmr_cosim.cli import main as cli_main
 from wmr_cosim.engine.results import Result
-from wmr_cosim.engine.sources import Constant
+from wmr_cosim.engine.sources import Constant, Step
 from wmr_cosim.scenario import InstanceConfig, Scenario, load_scenario
 from wmr_cosim.scenario.ssp import export_ssp, load_ssp
 
@@ -332,9 +332,15 @@ def write_host_config(scenario: Scenario, folder: Path) -> tuple[Path, list[str]
         inst, var = c.target.split(".", 1)
         lines.append(f"feed {index[inst]} {refs[inst][var].valueReference} {slots[c.source]}")
     for target, source in sim.sources.items():
-        assert isinstance(source, Constant), "the C host knows constant sources only"
+        assert isinstance(source, Constant | Step), "the C host knows constant and step sources"
         inst, var = target.split(".", 1)
-        lines.append(f"const {index[inst]} {refs[inst][var].valueReference} {source.value!r}")
+        vr = refs[inst][var].valueReference
+        if isinstance(source, Step):
+            lines.append(
+                f"stepsource {index[inst]} {vr} {source.time!r} {source.before!r} {source.after!r}"
+            )
+        else:
+            lines.append(f"const {index[inst]} {vr} {source.value!r}")
     lines.append(f"slots {len(slots) + 1}")
     lines.append("order " + " ".join(str(index[n]) for n in sim.execution_order()))
     lines += [f"record {slot} {name}" for name, slot in slots.items()]

@@ -319,10 +319,6 @@ def _host_config(scenario: Scenario | Path, folder: Path, stop: float | None = N
 
     if isinstance(scenario, Path):
         scenario = load_scenario(scenario)
-    if scenario.sources:  # the C host knows constant sources only: Fig. 3's step at t = 0
-        from wmr_cosim.engine.sources import Constant
-
-        scenario = replace(scenario, sources={k: Constant(0.5) for k in scenario.sources})
     if stop is not None:
         scenario = replace(scenario, stop_time=stop)
     config, _ = write_host_config(scenario, folder)
@@ -584,7 +580,12 @@ def test_sanitized_c_host_runs_the_paper_figures_clean(figure, tmp_path, sanitiz
                           env=env, capture_output=True, text=True, timeout=600)  # fmt: skip
     assert done.returncode == 0, done.stderr[-3000:]
     assert "runtime error" not in done.stderr and "Sanitizer" not in done.stderr, done.stderr
-    assert len(Result.from_csv(tmp_path / "out.csv")) > 100
+    # and the run is our master's (the instrumented binaries compute the same numbers)
+    theirs, reference = Result.from_csv(tmp_path / "out.csv"), _run(scenario)
+    assert len(theirs) == len(reference) > 100
+    for name in ("plant.alpha", "plant.omega_steer", "motor.u_steer"):
+        span = np.ptp(reference[name]) or 1.0
+        assert np.max(np.abs(theirs[name] - reference[name])) <= REL * span, name
 
 
 def _source_files(unzipdir: Path) -> list:

@@ -25,10 +25,14 @@
  *   read I VR SLOT             output VR of instance I is read into SLOT after each of its steps
  *   feed I VR SLOT             input VR of instance I is set from SLOT before each of its steps
  *   const I VR VALUE           input VR of instance I is set to VALUE before each of its steps
+ *   stepsource I VR TIME BEFORE AFTER
+ *                              input VR of instance I is set to BEFORE for t < TIME, AFTER
+ *                              from t >= TIME on (t: the communication point of its step), as
+ *                              the master's step source
  *   order I ...                execution order (Gauss-Seidel; also the initial propagation)
  *   record SLOT NAME           a column of the output (time is always the first)
  *
- * The feeds of one instance (feed and const lines, in the order given) are set with one
+ * The feeds of one instance (feed, const and stepsource lines, in the order given) are set with one
  * fmi2SetReal call, its reads with one fmi2GetReal call, as the master does.
  */
 #define _POSIX_C_SOURCE 200809L
@@ -71,7 +75,8 @@ typedef struct {
     int n_in;
     fmi2ValueReference in_vr[MAX_PORTS];
     int in_slot[MAX_PORTS];
-    double in_const[MAX_PORTS];
+    double in_const[MAX_PORTS]; /* the constant, or a step source's value after its time */
+    double in_step_time[MAX_PORTS], in_step_before[MAX_PORTS]; /* step sources (slot -2) */
     fmi2Real in_buf[MAX_PORTS];
     /* outputs read into slots */
     int n_out;
@@ -150,8 +155,14 @@ static void load(Instance *in, const fmi2CallbackFunctions *callbacks) {
 static void set_inputs(Instance *in, double t) {
     int j;
     if (!in->n_in) return;
-    for (j = 0; j < in->n_in; ++j)
-        in->in_buf[j] = in->in_slot[j] >= 0 ? state[in->in_slot[j]] : in->in_const[j];
+    for (j = 0; j < in->n_in; ++j) {
+        if (in->in_slot[j] >= 0)
+            in->in_buf[j] = state[in->in_slot[j]];
+        else if (in->in_slot[j] == -2)
+            in->in_buf[j] = t >= in->in_step_time[j] ? in->in_const[j] : in->in_step_before[j];
+        else
+            in->in_buf[j] = in->in_const[j];
+    }
     check(in->set_real(in->c, in->in_vr, (size_t)in->n_in, in->in_buf), in, "fmi2SetReal", t);
 }
 
@@ -235,6 +246,19 @@ int main(int argc, char **argv) {
             in->in_vr[in->n_in] = vr;
             in->in_slot[in->n_in] = key[0] == 'f' ? (int)value : -1;
             in->in_const[in->n_in++] = value;
+        } else if (!strcmp(key, "stepsource")) {
+            int index;
+            unsigned vr;
+            double time, before, after;
+            Instance *in;
+            if (sscanf(rest, "%d %u %lf %lf %lf", &index, &vr, &time, &before, &after) != 5)
+                die("bad stepsource line", line);
+            in = &inst[index];
+            in->in_vr[in->n_in] = vr;
+            in->in_slot[in->n_in] = -2;
+            in->in_step_time[in->n_in] = time;
+            in->in_step_before[in->n_in] = before;
+            in->in_const[in->n_in++] = after;
         } else if (!strcmp(key, "order")) {
             char *p = (char *)rest, *end;
             for (;;) {
