@@ -51,6 +51,51 @@ def _unzipped(fmu: Path) -> Path:
     return _extracted[fmu]
 
 
+# fmpy's logger proxy (fmpy.logging.addLoggerProxy, which formats the printf-style FMI 2.0
+# message) keeps ONE logger in a global of its C library: the last one registered serves
+# every FMU that uses the proxy. So the tests register one module-level logger, alive for the
+# process, that hands each message to the list of the instance named by componentEnvironment
+# (a per-instance Python logger would be freed with its instance while the proxy still points
+# at it: the next message from any FMU then jumps into freed memory).
+_SINKS: dict[int, list[str]] = {}
+
+
+def _dispatch(env, instance, status, category, message) -> None:  # noqa: ARG001
+    text = message.decode("utf-8", "replace")
+    sink = _SINKS.get(env or 0)
+    if sink is None:  # an FMU with fmpy's default callbacks: print as fmpy's logger does
+        print(f"[{status}] {text}")
+    else:
+        sink.append(text)
+
+
+_LOGGER = None
+
+
+def _fmi2_callbacks(sink: list[str]):
+    """FMI 2.0 callbacks whose messages land in ``sink`` (through the one global logger)."""
+    global _LOGGER
+    from fmpy.fmi2 import (
+        fmi2CallbackAllocateMemoryTYPE,
+        fmi2CallbackFreeMemoryTYPE,
+        fmi2CallbackFunctions,
+        fmi2CallbackLoggerTYPE,
+    )
+    from fmpy.logging import addLoggerProxy
+
+    if _LOGGER is None:
+        _LOGGER = fmi2CallbackLoggerTYPE(_dispatch)
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = _LOGGER
+    libc = ctypes.CDLL(None)
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(libc.calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(libc.free)
+    callbacks.componentEnvironment = id(sink)
+    _SINKS[id(sink)] = sink
+    addLoggerProxy(ctypes.byref(callbacks))
+    return callbacks
+
+
 class NativeSlave:
     """A native FMU instance that looks like a ComponentSlave to the tests.
 
@@ -87,14 +132,7 @@ class NativeSlave:
 
             fmu_obj.instantiate(logMessage=log)
         else:
-            from fmpy.fmi2 import (
-                FMU2Slave,
-                fmi2CallbackAllocateMemoryTYPE,
-                fmi2CallbackFreeMemoryTYPE,
-                fmi2CallbackFunctions,
-                fmi2CallbackLoggerTYPE,
-            )
-            from fmpy.logging import addLoggerProxy
+            from fmpy.fmi2 import FMU2Slave
 
             fmu_obj = FMU2Slave(
                 guid=md.guid,
@@ -102,17 +140,9 @@ class NativeSlave:
                 modelIdentifier=md.coSimulation.modelIdentifier,
                 instanceName=instance_name,
             )
-
-            def log(env, name, status, category, message):  # noqa: ARG001
-                self._messages.append(message.decode())
-
-            callbacks = fmi2CallbackFunctions()
-            callbacks.logger = fmi2CallbackLoggerTYPE(log)
-            libc = ctypes.CDLL(None)
-            callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(libc.calloc)
-            callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(libc.free)
-            addLoggerProxy(ctypes.byref(callbacks))
-            d["_callbacks"] = (callbacks, log)  # kept alive with the instance
+            log = None
+            callbacks = _fmi2_callbacks(self._messages)
+            d["_callbacks"] = callbacks  # kept alive with the instance
             fmu_obj.instantiate(callbacks=callbacks)
         d["_fmu"] = fmu_obj
         d["_log_fn"] = log
@@ -192,6 +222,7 @@ class NativeSlave:
         if fmu is not None:
             fmu.terminate()
             fmu.freeInstance()
+        _SINKS.pop(id(self.__dict__.get("_messages")), None)
 
     def __del__(self) -> None:
         # a failed instance cannot be freed more than this

@@ -420,6 +420,27 @@ def test_plant_model_exchange_with_cvode_matches_the_cosimulation(version, nativ
         assert np.max(np.abs(me[name][-50:] - cs[name][-50:])) < 1e-4 * span, name
 
 
+@pytest.mark.parametrize("edition", NATIVE_EDITIONS)
+def test_plant_derivatives_and_event_indicators_are_the_models(edition):
+    """der(...) are model.derivatives at the current state and inputs; the event indicators
+    cross zero at the steering end stops."""
+    from wmr_components.tricycle_plant import model
+
+    slave = make_slave("TricyclePlant", edition)
+    slave.alpha0, slave.v0 = 0.45, 0.2
+    slave.exit_initialization_mode()
+    slave.u_drive, slave.u_steer, slave.load_force = 5.0, 20.0, 1.0
+    for k in range(300):  # steered into the left stop (steer_limit 0.6 rad)
+        slave.do_step(k * 1e-3, 1e-3)
+    state = [slave._output(n) for n in model.STATE_NAMES]
+    p = model.PlantParameters()
+    expected = model.derivatives(state, 5.0, 20.0, p, model.derived_constants(p), 1.0)
+    assert [slave._output(f"der({n})") for n in model.STATE_NAMES] == expected
+    assert state[model.IALPHA] > p.steer_limit  # in contact
+    assert slave._output("steer_stop_left") == p.steer_limit - state[model.IALPHA] < 0.0
+    assert slave._output("steer_stop_right") == state[model.IALPHA] + p.steer_limit > 0.0
+
+
 @pytest.mark.parametrize("version", ["2.0", "3.0"])
 def test_fmpy_compiles_the_shipped_sources(version, native_fmus, tmp_path):
     """An importer's build: fmpy.build.build_platform_binary (CMake) from sources/ only."""
@@ -481,6 +502,12 @@ def test_fmu_state_save_restore_and_serialize(model_name, version, tmp_path):
     assert np.array_equal(run(20, 40), first)
     (slave.setFMUState if version == "3.0" else slave.setFMUstate)(state)
     assert np.array_equal(run(20, 40), first)
+    # a damaged or foreign serialized state is refused (an error status), not read past its end
+    from fmpy.fmi1 import FMICallException
+
+    for damaged in (blob[:-3], b"not a state" + blob[11:]):
+        with pytest.raises(FMICallException):
+            deserialize(damaged)
     slave.terminate()
     slave.freeInstance()
 
