@@ -14,11 +14,44 @@ import pytest
 
 @pytest.fixture(scope="session")
 def built_fmus() -> dict[str, Path]:
-    """The three component FMUs, (re)built if their sources changed: model name -> path."""
+    """The component FMUs (FMI 2.0 edition), (re)built if their sources changed: model name ->
+    path."""
     from wmr_cosim import build
 
     reports = build.build(log=None, editions=[build.PRIMARY_EDITION])
     return {r.model_name: Path(r.path) for r in reports}
+
+
+@pytest.fixture(scope="session")
+def built_fmus3() -> dict[str, Path]:
+    """The FMI 3.0 edition of the component FMUs (pythonfmu3), (re)built if their sources
+    changed: model name -> path."""
+    from wmr_cosim import build
+
+    reports = build.build(log=None, editions=[("python", "3.0")])
+    return {r.model_name: Path(r.path) for r in reports}
+
+
+@pytest.fixture(params=["python-fmi2", "python-fmi3", "native-fmi2", "native-fmi3"])
+def edition_fmus(request: pytest.FixtureRequest) -> dict[str, Path]:
+    """The component FMUs of each edition in turn (for tests cheap enough to run on all): the
+    Python FMI 2.0 and 3.0 editions, and the native FMI 2.0 and 3.0 editions of the three
+    paper components (skipped without a C compiler): model name -> path."""
+    if request.param == "python-fmi2":
+        return request.getfixturevalue("built_fmus")
+    if request.param == "python-fmi3":
+        return request.getfixturevalue("built_fmus3")
+    from editions import native_fmu
+
+    names = ("TricyclePlant", "MotorControl", "PathController")
+    return _NativeFmus({name: native_fmu(name, request.param) for name in names})
+
+
+class _NativeFmus(dict):
+    """The native FMUs; asking for a component without a native edition skips the test."""
+
+    def __missing__(self, name: str) -> Path:
+        pytest.skip(f"{name} has no native edition")
 
 
 # --- closed loop of the three slave classes in plain Python ------------------------------

@@ -8,15 +8,21 @@ from xml.etree import ElementTree as ET
 from wmr_cosim import build
 
 
+PYTHON_EDITIONS = [("python", "2.0"), ("python", "3.0")]
+
+
 def test_build_is_incremental(tmp_path):
-    first = build.build(
-        ["PathController"], dest=tmp_path, log=None, editions=[build.PRIMARY_EDITION]
-    )
-    assert [r.rebuilt for r in first] == [True]
-    second = build.build(
-        ["PathController"], dest=tmp_path, log=None, editions=[build.PRIMARY_EDITION]
-    )
-    assert [r.rebuilt for r in second] == [False]
+    # the Python editions: FMI 2.0 (pythonfmu) and FMI 3.0 (pythonfmu3); the native ones are
+    # tested in test_native.py
+    first = build.build(["PathController"], dest=tmp_path, log=None, editions=PYTHON_EDITIONS)
+    assert [r.rebuilt for r in first] == [True, True]
+    assert [r.path for r in first] == [
+        build.fmu_path("PathController", tmp_path),
+        build.fmu_path("PathController", tmp_path, "python", "3.0"),
+    ]
+    assert first[1].path == tmp_path / "fmi3" / "PathController.fmu"
+    second = build.build(["PathController"], dest=tmp_path, log=None, editions=PYTHON_EDITIONS)
+    assert [r.rebuilt for r in second] == [False, False]
     assert not build.is_stale("PathController", tmp_path)
 
 
@@ -30,9 +36,8 @@ def test_changed_stamp_means_stale(tmp_path):
         for name, data in entries.items():
             zf.writestr(name, data)
     assert build.is_stale("PathController", tmp_path)
-    assert build.build(
-        ["PathController"], dest=tmp_path, log=None, editions=[build.PRIMARY_EDITION]
-    )[0].rebuilt
+    again = build.build(["PathController"], dest=tmp_path, log=None, editions=PYTHON_EDITIONS)
+    assert [r.rebuilt for r in again] == [True, False]  # only the edition whose stamp changed
 
 
 def test_model_description_carries_units_and_dependencies(built_fmus):

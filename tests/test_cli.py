@@ -82,10 +82,11 @@ def test_validate_is_clean():
 
     proc = cli("validate")
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    # every edition built here: the Python ones, and the native FMI 2.0 and 3.0 ones where a
-    # C compiler is found
-    native = 2 * len(NATIVE_SPECS) if find_compiler() else 0
-    assert proc.stdout.count("no problems found") == len(COMPONENTS) + native >= 3
+    # every component in both Python editions (FMI 2.0 and FMI 3.0), and the native FMI 2.0
+    # and 3.0 editions of the three paper components where a C compiler is found
+    native = len(NATIVE_SPECS) if find_compiler() else 0
+    assert proc.stdout.count("no problems found") == 2 * len(COMPONENTS) + 2 * native >= 6
+    assert proc.stdout.count("/fmi3/") == len(COMPONENTS) + native
 
 
 def test_monolithic_run(tmp_path):
