@@ -7,7 +7,6 @@ from xml.etree import ElementTree as ET
 
 from wmr_cosim import build
 
-
 PYTHON_EDITIONS = [("python", "2.0"), ("python", "3.0")]
 
 
@@ -27,7 +26,7 @@ def test_build_is_incremental(tmp_path):
 
 
 def test_changed_stamp_means_stale(tmp_path):
-    build.build(["PathController"], dest=tmp_path, log=None, editions=[build.PRIMARY_EDITION])
+    build.build(["PathController"], dest=tmp_path, log=None, editions=PYTHON_EDITIONS)
     path = build.fmu_path("PathController", tmp_path)
     with zipfile.ZipFile(path) as zf:
         entries = {i.filename: zf.read(i) for i in zf.infolist()}
