@@ -88,14 +88,16 @@ def test_fmi2_model_description_is_the_python_editions(model_name, native_fmus, 
         for field in _SAME_FIELDS:
             assert getattr(a, field) == getattr(b, field), (a.name, field)
         assert a.type == b.type and _same_start(a, b), a.name
-    # beyond the Python edition's variables only the Model Exchange additions (the plant)
+    # beyond the Python FMI 2.0 edition's variables: time, and the Model Exchange additions
+    # of the plant (as the Python FMI 3.0 edition numbers them, compared below)
     extra = ours.modelVariables[len(theirs) :]
-    assert all(v.causality == "local" for v in extra)
+    assert extra[0].name == "time" and extra[0].causality == "independent"
+    assert all(v.causality == "local" for v in extra[1:])
     if model_name == "TricyclePlant":
-        assert {v.name for v in extra} >= {"der(x)", "der(alpha)", "der(i_steer)"}
+        assert {v.name for v in extra} >= {"der(x)", "der(alpha)", "der(i_steer)", "stop_gap_upper"}
         assert ours.modelExchange is not None and len(ours.derivatives) == 11
     else:
-        assert extra == [] and ours.modelExchange is None
+        assert len(extra) == 1 and ours.modelExchange is None
     # the same output dependencies, units, default experiment and capability flags
     deps = {u.variable.name: sorted(d.name for d in u.dependencies) for u in ours.outputs}
     assert deps == {u.variable.name: sorted(d.name for d in u.dependencies) for u in python.outputs}
@@ -113,25 +115,32 @@ def test_fmi2_model_description_is_the_python_editions(model_name, native_fmus, 
     assert ours.description == python.description and ours.modelName == python.modelName
 
 
+def _structure(entries) -> dict[str, list[str]]:
+    return {u.variable.name: sorted(d.name for d in (u.dependencies or [])) for u in entries}
+
+
 @pytest.mark.parametrize("model_name", NATIVE)
-def test_fmi3_model_description_has_the_same_variables(model_name, native_fmus, built_fmus):
+def test_fmi3_model_description_is_the_python_fmi3_editions(model_name, native_fmus, built_fmus3):
+    """Against the Python FMI 3.0 edition (pythonfmu3): every variable with its value
+    reference, type, causality, variability, initial, unit, bounds, start, description and
+    derivative; the output, derivative and event-indicator dependencies; the flags."""
     ours = fmpy.read_model_description(str(native_fmus[(model_name, "3.0")]))
-    python = fmpy.read_model_description(str(built_fmus[model_name]))
-    mine = {v.name: v for v in ours.modelVariables}
-    types = {"Real": "Float64", "Integer": "Int32", "String": "String"}
-    for a in python.modelVariables:
-        b = mine[a.name]
-        assert types[a.type] == b.type, a.name
-        for field in ("valueReference", "causality", "variability", "unit", "min", "max",
-                      "description"):  # fmt: skip
+    python = fmpy.read_model_description(str(built_fmus3[model_name]))
+    assert [v.name for v in ours.modelVariables] == [v.name for v in python.modelVariables]
+    for a, b in zip(python.modelVariables, ours.modelVariables, strict=True):
+        for field in ("valueReference", "type", "causality", "variability", "initial", "unit",
+                      "min", "max", "description"):  # fmt: skip
             assert getattr(a, field) == getattr(b, field), (a.name, field)
         assert _same_start(a, b), a.name
-    deps = {u.variable.name: sorted(d.name for d in u.dependencies) for u in ours.outputs}
-    assert deps == {u.variable.name: sorted(d.name for d in u.dependencies) for u in python.outputs}
-    assert ours.coSimulation.canGetAndSetFMUstate and ours.coSimulation.canSerializeFMUstate
-    if model_name == "TricyclePlant":
-        assert ours.modelExchange is not None
-        assert len(ours.derivatives) == 11 and len(ours.eventIndicators) == 2
+        assert (a.derivative and a.derivative.name) == (b.derivative and b.derivative.name)
+    for part in ("outputs", "derivatives", "eventIndicators", "initialUnknowns"):
+        assert _structure(getattr(ours, part)) == _structure(getattr(python, part)), part
+    assert (ours.modelExchange is None) == (python.modelExchange is None)
+    for flag in ("canHandleVariableCommunicationStepSize", "canGetAndSetFMUstate",
+                 "canSerializeFMUstate", "hasEventMode", "providesIntermediateUpdate"):  # fmt: skip
+        assert getattr(ours.coSimulation, flag) == getattr(python.coSimulation, flag), flag
+    assert python.coSimulation.needsExecutionTool and not ours.coSimulation.needsExecutionTool
+    assert ours.description == python.description
 
 
 @pytest.mark.parametrize("version", ["2.0", "3.0"])
@@ -148,7 +157,8 @@ def test_c_variable_table_comes_from_the_port_table():
     header = native.variables_header("MotorControl", "{token}")
     for vr, port in enumerate(PORTS):
         assert f"#define VR_{port.name} {vr}u" in header
-    assert f"#define WMR_N_VARS {len(PORTS)}" in header
+    assert f"#define VR_time {len(PORTS)}u" in header  # then time, as the FMI 3.0 edition
+    assert f"#define WMR_N_VARS {len(PORTS) + 1}" in header
 
 
 # --- the same outputs as the Python editions -----------------------------------------------------
@@ -404,6 +414,23 @@ def test_fmpy_simulate_fmu_alone_matches_python(model_name, version, native_fmus
             assert result[p.name][-1] == pytest.approx(slave._output(p.name), rel=1e-12, abs=1e-15)
 
 
+def test_plant_model_exchange_is_the_python_fmi3_editions(native_fmus, built_fmus3):
+    """Model Exchange under fmpy's CVode, steered into the end stop (events, contact mode):
+    the native FMI 2.0 and 3.0 plants against the Python FMI 3.0 plant."""
+    signal = np.array([(0.0, 6.0, 3.0), (1.5, 6.0, 3.0)],
+                      dtype=[("time", float), ("u_drive", float), ("u_steer", float)])  # fmt: skip
+    common = {"start_values": {"v0": 0.1}, "stop_time": 1.5, "output_interval": 1e-2,
+              "fmi_type": "ModelExchange", "relative_tolerance": 1e-8, "input": signal}  # fmt: skip
+    python = fmpy.simulate_fmu(str(built_fmus3["TricyclePlant"]), **common)
+    assert python["alpha"][-1] > 0.6  # in contact with the upper stop (steer_limit 0.6 rad)
+    for version in ("2.0", "3.0"):
+        ours = fmpy.simulate_fmu(str(native_fmus[("TricyclePlant", version)]), **common)
+        assert len(ours) == len(python)
+        for name in ("x", "y", "theta", "alpha", "v", "alpha_dot", "i_drive", "i_steer"):
+            span = np.ptp(python[name]) or 1.0
+            assert np.max(np.abs(ours[name] - python[name])) <= REL * span, (version, name)
+
+
 @pytest.mark.parametrize("version", ["2.0", "3.0"])
 def test_plant_model_exchange_with_cvode_matches_the_cosimulation(version, native_fmus):
     """The plant's Model Exchange interface under fmpy's CVode, steered into the end stop."""
@@ -422,8 +449,8 @@ def test_plant_model_exchange_with_cvode_matches_the_cosimulation(version, nativ
 
 @pytest.mark.parametrize("edition", NATIVE_EDITIONS)
 def test_plant_derivatives_and_event_indicators_are_the_models(edition):
-    """der(...) are model.derivatives at the current state and inputs; the event indicators
-    cross zero at the steering end stops."""
+    """der(...) are model.derivatives at the current state, inputs and contact mode; the event
+    indicators cross zero at the steering end stops."""
     from wmr_components.tricycle_plant import model
 
     slave = make_slave("TricyclePlant", edition)
@@ -434,11 +461,15 @@ def test_plant_derivatives_and_event_indicators_are_the_models(edition):
         slave.do_step(k * 1e-3, 1e-3)
     state = [slave._output(n) for n in model.STATE_NAMES]
     p = model.PlantParameters()
-    expected = model.derivatives(state, 5.0, 20.0, p, model.derived_constants(p), 1.0)
+    # the contact mode is Model Exchange's discrete state, set at initialization (free at
+    # alpha0 = 0.45) and changed only at events, as in the Python FMI 3.0 edition
+    contact = model.stop_contact(0.45, 0.0, p)
+    expected = model.derivatives(state, 5.0, 20.0, p, model.derived_constants(p), 1.0, contact)
     assert [slave._output(f"der({n})") for n in model.STATE_NAMES] == expected
     assert state[model.IALPHA] > p.steer_limit  # in contact
-    assert slave._output("steer_stop_left") == p.steer_limit - state[model.IALPHA] < 0.0
-    assert slave._output("steer_stop_right") == state[model.IALPHA] + p.steer_limit > 0.0
+    upper, lower = model.stop_event_indicators(state[model.IALPHA], p)
+    assert slave._output("stop_gap_upper") == upper < 0.0
+    assert slave._output("stop_gap_lower") == lower > 0.0
 
 
 @pytest.mark.parametrize("version", ["2.0", "3.0"])

@@ -575,3 +575,9 @@ int wmr_me_get_event_indicators(wmr_instance *w, double *z, size_t n) {
     if (n) w->comp->event_indicators(w, z);
     return WMR_OK;
 }
+
+int wmr_me_update_discrete_states(wmr_instance *w) {
+    if (w->comp->update_discrete_states) w->comp->update_discrete_states(w);
+    w->outputs_valid = 0;
+    return WMR_OK;
+}

@@ -82,6 +82,8 @@ typedef struct {
     void (*set_states)(struct wmr_instance *w, const double *x);
     void (*derivatives)(struct wmr_instance *w, double *dx);
     void (*event_indicators)(struct wmr_instance *w, double *z);
+    /* at an event (fmi2NewDiscreteStates, fmi3UpdateDiscreteStates); NULL: nothing */
+    void (*update_discrete_states)(struct wmr_instance *w);
 } wmr_component;
 
 extern const wmr_component WMR_COMPONENT;
@@ -155,6 +157,7 @@ int wmr_me_set_states(wmr_instance *w, const double *x, size_t n);
 int wmr_me_get_states(wmr_instance *w, double *x, size_t n);
 int wmr_me_get_derivatives(wmr_instance *w, double *dx, size_t n);
 int wmr_me_get_event_indicators(wmr_instance *w, double *z, size_t n);
+int wmr_me_update_discrete_states(wmr_instance *w);
 
 
 #if defined(__GNUC__) && !defined(_WIN32)

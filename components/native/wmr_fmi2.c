@@ -281,8 +281,9 @@ fmi2Status fmi2EnterEventMode(fmi2Component c) {
 }
 
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo) {
-    (void)c;
-    /* no discrete states: the end stops are state events that only restart the integrator */
+    /* the plant's end-stop contact mode is its only discrete state: updated from the located
+       state; the continuous states do not jump */
+    wmr_me_update_discrete_states(W(c));
     eventInfo->newDiscreteStatesNeeded = fmi2False;
     eventInfo->terminateSimulation = fmi2False;
     eventInfo->nominalsOfContinuousStatesChanged = fmi2False;

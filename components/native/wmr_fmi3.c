@@ -448,8 +448,9 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance c, fmi3Boolean *discreteStatesN
                                     fmi3Boolean *valuesOfContinuousStatesChanged,
                                     fmi3Boolean *nextEventTimeDefined,
                                     fmi3Float64 *nextEventTime) {
-    (void)c;
-    /* no discrete states: the end stops are state events that only restart the integrator */
+    /* the plant's end-stop contact mode is its only discrete state: updated from the located
+       state; the continuous states do not jump */
+    wmr_me_update_discrete_states(W(c));
     *discreteStatesNeedUpdate = fmi3False;
     *terminateSimulation = fmi3False;
     *nominalsOfContinuousStatesChanged = fmi3False;

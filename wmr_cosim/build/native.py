@@ -6,11 +6,14 @@ plumbing written once in ``components/native/`` (``wmr_core.c`` plus ``wmr_fmi2.
 ``wmr_fmi3.c``). Generated here, from the same ``Port`` table the Python edition registers
 its variables from (so the editions cannot drift):
 
-- ``<name>_vars.h``: the value references (``VR_<port>``, numbered as pythonfmu numbers them:
-  in the order of the table, from 0) and the variable table with start values;
-- ``modelDescription.xml`` (FMI 2.0 or 3.0): the Python edition's variables, units, min/max,
-  start values, descriptions and output dependencies, plus, for the plant (Model Exchange),
-  the derivatives and the two event indicators of the steering end stops after them.
+- ``<name>_vars.h``: the value references (``VR_<name>``, numbered as the Python editions
+  number them: the ports in the order of the table from 0, then ``time``, then for Model
+  Exchange the derivatives and the event indicators of the slave's ``CONTINUOUS_STATES`` and
+  ``EVENT_INDICATORS``) and the variable table with start values;
+- ``modelDescription.xml`` (FMI 2.0 or 3.0): the Python editions' variables, units, min/max,
+  start values, descriptions and output dependencies; for Model Exchange (the plant) the
+  dependencies of derivatives, event indicators and outputs on the states, probed from the
+  Python slave by the FMI 3.0 edition's own function.
 
 The FMU carries its ``sources/`` (with FMI 2.0's ``SourceFiles`` listing, FMI 3.0's
 ``sources/buildDescription.xml``, and the FMI headers of the installed fmpy package), so an
@@ -21,6 +24,7 @@ C compiler the builder logs one line and builds nothing (the Python editions sti
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib
 import json
@@ -77,35 +81,34 @@ LOG_CATEGORIES = (
 )
 
 
+# the components that have a native edition (their C sources: components/<package>/native/)
+NATIVE_COMPONENTS: tuple[str, ...] = ("TricyclePlant", "MotorControl", "PathController")
+
+
 @dataclass(frozen=True)
 class NativeSpec:
-    """What the native edition of one component adds to its Port table.
-
-    ``states``: output ports that are continuous states (Model Exchange), in the order of
-    the C state vector; ``event_indicators``: (name, description) of the event indicators.
-    """
+    """What Model Exchange adds to a component's Port table, read from its slave class (the
+    same tables as the Python FMI 3.0 edition's): ``states``, the output ports that are
+    continuous states (``CONTINUOUS_STATES``, the order of the C state vector), and
+    ``event_indicators`` (``EVENT_INDICATORS``, Ports of causality "local")."""
 
     states: tuple[str, ...] = ()
-    event_indicators: tuple[tuple[str, str], ...] = ()
+    event_indicators: tuple = ()
 
 
-def _plant_spec() -> NativeSpec:
-    from wmr_components.tricycle_plant.model import STATE_NAMES
+def native_spec(model_name: str) -> NativeSpec:
+    """The Model Exchange additions of a component (none for co-simulation only).
 
-    return NativeSpec(
-        states=STATE_NAMES,
-        event_indicators=(
-            ("steer_stop_left", "steer_limit - alpha: < 0 in contact with the left end stop"),
-            ("steer_stop_right", "alpha + steer_limit: < 0 in contact with the right end stop"),
-        ),
-    )
+    Args:
+        model_name: a key of :data:`NATIVE_SPECS`.
+    """
+    cls = _slave_class(model_name)
+    return NativeSpec(tuple(cls.CONTINUOUS_STATES), tuple(cls.EVENT_INDICATORS))
 
 
-# model name -> its native edition (the components that have one)
+# model name -> its native edition's Model Exchange additions
 NATIVE_SPECS: dict[str, Callable[[], NativeSpec]] = {
-    "TricyclePlant": _plant_spec,
-    "MotorControl": NativeSpec,
-    "PathController": NativeSpec,
+    name: functools.partial(native_spec, name) for name in NATIVE_COMPONENTS
 }
 
 
@@ -135,16 +138,17 @@ def _slave_class(model_name: str) -> type:
     return getattr(importlib.import_module(f"wmr_components.{package}.slave"), class_name)
 
 
-def variables(model_name: str, fmi_version: str = "2.0") -> list[Variable]:
-    """The variables of the native FMU in value-reference order (pythonfmu's numbering).
-
-    After the ports: the Model Exchange derivatives and event indicators, and in FMI 3.0 the
-    independent variable ``time`` (FMI 3.0 requires one).
+def variables(model_name: str) -> list[Variable]:
+    """The variables of the native FMUs in value-reference order, as the Python editions
+    number them: the ports from 0 (pythonfmu's order), then the independent variable
+    ``time``, then for Model Exchange the derivatives and the event indicators (pythonfmu3's
+    order). The same table serves FMI 2.0 and 3.0.
 
     Args:
         model_name: a key of :data:`NATIVE_SPECS`.
-        fmi_version: ``"2.0"`` or ``"3.0"``.
     """
+    from wmr_components.fmi3_support import derivative_unit
+
     ports = _slave_class(model_name).PORTS
     spec = NATIVE_SPECS[model_name]()
     out = []
@@ -154,35 +158,39 @@ def variables(model_name: str, fmi_version: str = "2.0") -> list[Variable]:
             Variable(vr, p.name, kind, p.causality, p.unit, p.description, p.start, p.min,
                      p.max, tuple(p.depends_on))
         )  # fmt: skip
+    # then as the Python FMI 3.0 edition numbers them: time, the derivatives, the indicators
+    out.append(
+        Variable(len(out), "time", "Real", "independent", "s", "simulation time", 0.0, None,
+                 None)
+    )  # fmt: skip
     by_name = {p.name: p for p in ports}
     for state in spec.states:
-        port = by_name[state]
-        unit = _derivative_unit(port.unit)
         out.append(
-            Variable(len(out), f"der({state})", "Real", "local", unit,
-                     f"time derivative of {state}", 0.0, None, None, derivative_of=state)
+            Variable(len(out), f"der({state})", "Real", "local",
+                     derivative_unit(by_name[state].unit), f"time derivative of {state}", 0.0,
+                     None, None, derivative_of=state)
         )  # fmt: skip
-    for name, description in spec.event_indicators:
-        out.append(Variable(len(out), name, "Real", "local", "rad", description, 0.0, None, None))
-    if fmi_version == "3.0":
+    for port in spec.event_indicators:
         out.append(
-            Variable(len(out), "time", "Real", "independent", "s", "simulation time", 0.0,
+            Variable(len(out), port.name, "Real", "local", port.unit, port.description, 0.0,
                      None, None)
         )  # fmt: skip
     return out
 
 
-def _derivative_unit(unit: str) -> str:
-    """Unit of the time derivative of a quantity in ``unit`` (only the ones the plant has)."""
-    per_second = {"m": "m/s", "rad": "rad/s", "m/s": "m/s2", "rad/s": "rad/s2", "A": "A/s"}
-    return per_second[unit]
+def model_exchange_dependencies(model_name: str) -> dict[str, tuple[str, ...]] | None:
+    """What each derivative, event indicator and output depends on (states, inputs), probed
+    from the Python slave exactly as the Python FMI 3.0 edition's build does; None without
+    Model Exchange.
 
+    Args:
+        model_name: a key of :data:`NATIVE_SPECS`.
+    """
+    if not NATIVE_SPECS[model_name]().states:
+        return None
+    from wmr_cosim.build.python_fmi3 import model_exchange_dependencies as probe
 
-_EXTRA_UNITS = {"rad/s2": {"rad": 1, "s": -2}, "A/s": {"A": 1, "s": -1}}
-
-
-def _unit_exponents(unit: str) -> dict[str, int]:
-    return UNITS[unit] if unit in UNITS else _EXTRA_UNITS[unit]
+    return probe(_slave_class(model_name))
 
 
 # -- generated C ---------------------------------------------------------------------------------
@@ -190,13 +198,12 @@ def _c_string(text: str) -> str:
     return json.dumps(text)  # a C string literal for the ASCII text of our ports
 
 
-def variables_header(model_name: str, token: str, fmi_version: str = "2.0") -> str:
+def variables_header(model_name: str, token: str) -> str:
     """The generated ``<name>_vars.h``: value references and the variable table.
 
     Args:
         model_name: a key of :data:`NATIVE_SPECS`.
         token: the FMI 2.0 guid / FMI 3.0 instantiation token.
-        fmi_version: ``"2.0"`` or ``"3.0"``.
     """
     package = COMPONENTS[model_name][0]
     guard = f"{package.upper()}_VARS_H"
@@ -208,7 +215,7 @@ def variables_header(model_name: str, token: str, fmi_version: str = "2.0") -> s
         "local": "WMR_LOCAL",
         "independent": "WMR_INDEPENDENT",
     }
-    vs = variables(model_name, fmi_version)
+    vs = variables(model_name)
     lines = [
         f"/* {model_name}: value references and variables, generated by wmr_cosim/build/native.py",
         f"   from the Port table of components/{package}/slave.py. Do not edit. */",
@@ -249,7 +256,7 @@ def _unit_definitions(vs: list[Variable]) -> ET.Element:
     defs = ET.Element("UnitDefinitions")
     for unit in sorted({v.unit for v in vs if v.kind == "Real" and v.unit}):
         u = ET.SubElement(defs, "Unit", {"name": unit})
-        ET.SubElement(u, "BaseUnit", {k: str(e) for k, e in _unit_exponents(unit).items()})
+        ET.SubElement(u, "BaseUnit", {k: str(e) for k, e in UNITS[unit].items()})
     return defs
 
 
@@ -313,6 +320,8 @@ def model_description_fmi2(model_name: str, token: str, sources: Iterable[str]) 
     vs = variables(model_name)
     spec = NATIVE_SPECS[model_name]()
     root = _header(model_name, "2.0", token)
+    if spec.states:  # FMI 2.0 counts them on the root (importers size their arrays from it)
+        root.set("numberOfEventIndicators", str(len(spec.event_indicators)))
     sources = list(sources)
     flags = {
         "canGetAndSetFMUstate": "true",
@@ -376,10 +385,11 @@ def model_description_fmi2(model_name: str, token: str, sources: Iterable[str]) 
         if v.causality == "output":
             ET.SubElement(outputs, "Unknown", _dependencies(v, index))
     if spec.states:
+        probed = model_exchange_dependencies(model_name) or {}
         derivatives = ET.SubElement(ms, "Derivatives")
         for v in vs:
             if v.derivative_of:
-                ET.SubElement(derivatives, "Unknown", {"index": str(index[v.name])})
+                ET.SubElement(derivatives, "Unknown", _dependencies(v, index, probed=probed))
     initial = ET.SubElement(ms, "InitialUnknowns")
     for v in vs:
         if v.causality == "output" or v.derivative_of:
@@ -387,11 +397,19 @@ def model_description_fmi2(model_name: str, token: str, sources: Iterable[str]) 
     return _pretty(root)
 
 
-def _dependencies(v: Variable, index: dict[str, int], key: str = "index") -> dict[str, str]:
-    deps = " ".join(str(index[d]) for d in v.depends_on)
-    attrib = {key: str(index[v.name]), "dependencies": deps}
-    if deps:
-        attrib["dependenciesKind"] = " ".join("dependent" for _ in v.depends_on)
+def _dependencies(
+    v: Variable,
+    index: dict[str, int],
+    key: str = "index",
+    probed: dict[str, tuple[str, ...]] | None = None,
+) -> dict[str, str]:
+    """The ``ModelStructure`` attributes of one unknown: the Port table's ``depends_on``, or
+    what the Model Exchange probe found (``probed``: states and inputs), sorted by index."""
+    names = probed[v.name] if probed is not None and v.name in probed else v.depends_on
+    refs = sorted(index[d] for d in names)
+    attrib = {key: str(index[v.name]), "dependencies": " ".join(str(r) for r in refs)}
+    if refs:
+        attrib["dependenciesKind"] = " ".join("dependent" for _ in refs)
     return attrib
 
 
@@ -408,7 +426,7 @@ def model_description_fmi3(model_name: str, token: str) -> bytes:
         model_name: a key of :data:`NATIVE_SPECS`.
         token: the instantiation token.
     """
-    vs = variables(model_name, "3.0")
+    vs = variables(model_name)
     spec = NATIVE_SPECS[model_name]()
     root = _header(model_name, "3.0", token)
     flags = {"canGetAndSetFMUState": "true", "canSerializeFMUState": "true"}
@@ -459,18 +477,23 @@ def model_description_fmi3(model_name: str, token: str) -> bytes:
         element = ET.SubElement(mv, tags[v.kind], attrib)
         if v.kind == "String":
             ET.SubElement(element, "Start", {"value": str(v.start)})
+    # Model Exchange: outputs, derivatives and event indicators depend on the states too
+    probed = model_exchange_dependencies(model_name)
     ms = ET.SubElement(root, "ModelStructure")
+    key = "valueReference"
     for v in vs:
         if v.causality == "output":
-            ET.SubElement(ms, "Output", _dependencies(v, vr_of, "valueReference"))
+            ET.SubElement(ms, "Output", _dependencies(v, vr_of, key, probed))
     for v in vs:
         if v.derivative_of:
-            ET.SubElement(ms, "ContinuousStateDerivative", {"valueReference": str(v.vr)})
+            ET.SubElement(ms, "ContinuousStateDerivative", _dependencies(v, vr_of, key, probed))
     for v in vs:
         if v.causality == "output" or v.derivative_of:
-            ET.SubElement(ms, "InitialUnknown", {"valueReference": str(v.vr)})
-    for name, _ in spec.event_indicators:
-        ET.SubElement(ms, "EventIndicator", {"valueReference": str(vr_of[name])})
+            ET.SubElement(ms, "InitialUnknown", {key: str(v.vr)})
+    indicators = {port.name for port in spec.event_indicators}
+    for v in vs:
+        if v.name in indicators:
+            ET.SubElement(ms, "EventIndicator", _dependencies(v, vr_of, key, probed))
     return _pretty(root)
 
 
@@ -517,7 +540,10 @@ def native_hash(model_name: str, fmi_version: str) -> str:
     """Hash of everything that goes into a native FMU (the stamp in the FMU)."""
     extra = [*native_sources(model_name), NATIVE_DIR / FMI_SOURCES[fmi_version]]
     extra += [fmi_header_dir() / h for h in FMI_HEADERS[fmi_version]]
-    extra.append(Path(__file__).resolve())
+    # the model descriptions also use the FMI 3.0 edition's derivative units and its probe of
+    # the Model Exchange dependencies
+    here = Path(__file__).resolve().parent
+    extra += [COMPONENTS_DIR / "fmi3_support.py", here / "python_fmi3.py", Path(__file__).resolve()]
     digest = hashlib.sha256(source_hash(model_name, extra).encode())
     digest.update(fmi_version.encode())
     digest.update(" ".join(CFLAGS).encode())
@@ -544,7 +570,7 @@ def stage_sources(model_name: str, fmi_version: str, token: str, into: Path) -> 
         shutil.copy2(src, into / src.name)
     for header in FMI_HEADERS[fmi_version]:
         shutil.copy2(fmi_header_dir() / header, into / header)
-    (into / f"{package}_vars.h").write_text(variables_header(model_name, token, fmi_version))
+    (into / f"{package}_vars.h").write_text(variables_header(model_name, token))
     return sorted(p.name for p in into.glob("*.c"))
 
 

@@ -101,20 +101,41 @@ double saturate(double u, double limit) {
     return u > limit ? limit : (u < -limit ? -limit : u);
 }
 
-double stop_torque(double alpha, double alpha_dot, const PlantParameters *p) {
-    double over = fabs(alpha) - p->steer_limit;
-    double side, torque;
-    if (over <= 0.0) return 0.0;
-    side = alpha > 0.0 ? 1.0 : -1.0;
+double stop_torque(double alpha, double alpha_dot, const PlantParameters *p, int contact) {
+    double over, side, torque;
+    if (contact == TP_CONTACT_FROM_ALPHA) {
+        over = fabs(alpha) - p->steer_limit;
+        if (over <= 0.0) return 0.0;
+        side = alpha > 0.0 ? 1.0 : -1.0;
+    } else if (contact == 0) {
+        return 0.0;
+    } else {
+        side = contact > 0 ? 1.0 : -1.0;
+        over = side * alpha - p->steer_limit;
+    }
     torque = -side * p->stop_stiffness * over - p->stop_damping * alpha_dot;
     /* a stop pushes, it never pulls the wheel into the stop (Python's min/max) */
     if (side > 0.0) return torque < 0.0 ? torque : 0.0;
     return torque > 0.0 ? torque : 0.0;
 }
 
+int stop_contact(double alpha, double alpha_dot, const PlantParameters *p) {
+    int side;
+    for (side = 1; side >= -1; side -= 2) {
+        double over = side * alpha - p->steer_limit;
+        if (over > 0.0 || (over > -TP_CONTACT_TOLERANCE && side * alpha_dot > 0.0)) return side;
+    }
+    return 0;
+}
+
+void stop_event_indicators(double alpha, const PlantParameters *p, double *upper, double *lower) {
+    *upper = p->steer_limit - alpha;
+    *lower = alpha + p->steer_limit;
+}
+
 void generalized_forces(const double *state, double u_drive, double u_steer,
                         const PlantParameters *p, const DerivedConstants *c, double load_force,
-                        double *q1, double *q2) {
+                        int contact, double *q1, double *q2) {
     double alpha = state[IALPHA], v = state[IV], alpha_dot = state[IALPHA_DOT];
     double omega_d, omega_s, eps, torque_d, torque_s, sec, rolling;
     (void)u_drive; /* the voltages only enter through the currents (state) */
@@ -133,11 +154,11 @@ void generalized_forces(const double *state, double u_drive, double u_steer,
     rolling = p->rolling_resistance * (c->normal_rear + c->normal_front * sec);
     *q1 -= rolling * tanh(v / p->rolling_smoothing);
     if (load_force != 0.0) *q1 -= load_force * tanh(v / p->rolling_smoothing);
-    *q2 = torque_s * p->gear_steer + stop_torque(alpha, alpha_dot, p);
+    *q2 = torque_s * p->gear_steer + stop_torque(alpha, alpha_dot, p, contact);
 }
 
 void derivatives(const double *state, double u_drive, double u_steer, const PlantParameters *p,
-                 const DerivedConstants *c, double load_force, double *out) {
+                 const DerivedConstants *c, double load_force, int contact, double *out) {
     double theta = state[ITHETA], alpha = state[IALPHA], v = state[IV];
     double alpha_dot = state[IALPHA_DOT];
     double ud = saturate(u_drive, p->voltage_limit);
@@ -150,7 +171,7 @@ void derivatives(const double *state, double u_drive, double u_steer, const Plan
     shaft_speeds(alpha, v, alpha_dot, p, &omega_d, &omega_s);
     mass_matrix(alpha, p, c, &m11, &m12, &m22);
     coriolis(alpha, v, alpha_dot, p, c, &c1, &c2);
-    generalized_forces(state, ud, us, p, c, load_force, &q1, &q2);
+    generalized_forces(state, ud, us, p, c, load_force, contact, &q1, &q2);
     r1 = q1 - c1;
     r2 = q2 - c2;
     det = m11 * m22 - m12 * m12;
@@ -247,7 +268,7 @@ void etd_coefficients(double rate, double h, EtdCoefficients *w) {
 static void rest(const double *y, double u_drive, double u_steer, const PlantParameters *p,
                  const DerivedConstants *c, double load_force, double rate_d, double rate_s,
                  double *d) {
-    derivatives(y, u_drive, u_steer, p, c, load_force, d);
+    derivatives(y, u_drive, u_steer, p, c, load_force, TP_CONTACT_FROM_ALPHA, d);
     d[II_DRIVE] += rate_d * y[II_DRIVE];
     d[II_STEER] += rate_s * y[II_STEER];
 }

@@ -19,6 +19,10 @@
 
 #define TP_GRAVITY 9.80665 /* m/s^2, standard gravity */
 #define TP_N_STATES 11
+/* stop_torque's contact argument: Python's None (decide from alpha: the co-simulation
+   integrator), or a mode held between events: +1 upper stop, -1 lower stop, 0 free */
+#define TP_CONTACT_FROM_ALPHA 2
+#define TP_CONTACT_TOLERANCE 1e-8 /* rad, model.CONTACT_TOLERANCE */
 enum { IX, IY, ITHETA, IALPHA, IV, IALPHA_DOT, II_DRIVE, II_STEER, IB1, IB2, IB3 };
 
 /* PlantParameters (SI units): the fields in the order of model.py, as an X-macro so that the
@@ -67,12 +71,14 @@ void coriolis(double alpha, double v, double alpha_dot, const PlantParameters *p
 void shaft_speeds(double alpha, double v, double alpha_dot, const PlantParameters *p,
                   double *omega_drive, double *omega_steer);
 double saturate(double u, double limit);
-double stop_torque(double alpha, double alpha_dot, const PlantParameters *p);
+double stop_torque(double alpha, double alpha_dot, const PlantParameters *p, int contact);
+int stop_contact(double alpha, double alpha_dot, const PlantParameters *p);
+void stop_event_indicators(double alpha, const PlantParameters *p, double *upper, double *lower);
 void generalized_forces(const double *state, double u_drive, double u_steer,
                         const PlantParameters *p, const DerivedConstants *c, double load_force,
-                        double *q1, double *q2);
+                        int contact, double *q1, double *q2);
 void derivatives(const double *state, double u_drive, double u_steer, const PlantParameters *p,
-                 const DerivedConstants *c, double load_force, double *out);
+                 const DerivedConstants *c, double load_force, int contact, double *out);
 void initial_state(const PlantParameters *p, double x0, double y0, double theta0, double alpha0,
                    double v0, double *state);
 double max_stable_substep(const PlantParameters *p, const DerivedConstants *c);

@@ -19,6 +19,7 @@ typedef struct {
     DerivedConstants c;
     double h_sub;
     double state[TP_N_STATES];
+    int contact; /* Model Exchange: the end-stop contact mode held between events */
     EtdCoefficients w_drive, w_steer; /* the last ETDRK4 weights (Python: lru_cache) */
 } PlantState;
 
@@ -43,6 +44,7 @@ static int plant_setup(wmr_instance *w) {
     s->h_sub = max_stable_substep(&params, &s->c);
     initial_state(&params, w->v[VR_x0], w->v[VR_y0], w->v[VR_theta0], w->v[VR_alpha0],
                   w->v[VR_v0], s->state);
+    s->contact = stop_contact(s->state[IALPHA], 0.0, &params);
     s->w_drive.rate = s->w_steer.rate = -1.0; /* no weights yet */
     return 0;
 }
@@ -91,7 +93,7 @@ static const unsigned DERIVATIVE_VRS[TP_N_STATES] = {
     VR_der_x, VR_der_y, VR_der_theta, VR_der_alpha, VR_der_v, VR_der_alpha_dot,
     VR_der_i_drive, VR_der_i_steer, VR_der_beta_1, VR_der_beta_2, VR_der_beta_3};
 
-static const unsigned EVENT_INDICATOR_VRS[2] = {VR_steer_stop_left, VR_steer_stop_right};
+static const unsigned EVENT_INDICATOR_VRS[2] = {VR_stop_gap_upper, VR_stop_gap_lower};
 
 static void plant_get_states(const wmr_instance *w, double *x) {
     const PlantState *s = (const PlantState *)w->state;
@@ -108,15 +110,19 @@ static void plant_set_states(wmr_instance *w, const double *x) {
 static void plant_derivatives(wmr_instance *w, double *dx) {
     const PlantState *s = (const PlantState *)w->state;
     derivatives(s->state, w->v[VR_u_drive], w->v[VR_u_steer], &s->p, &s->c, w->v[VR_load_force],
-                dx);
+                s->contact, dx);
 }
 
-/* The steering end stops: contact begins where |alpha| crosses steer_limit (the stop torque
-   switches on there, with its damper term: a kink the integrator must not step over). */
+/* The end stops' event indicators (model.stop_event_indicators): zero at a contact. */
 static void plant_event_indicators(wmr_instance *w, double *z) {
     const PlantState *s = (const PlantState *)w->state;
-    z[0] = s->p.steer_limit - s->state[IALPHA]; /* left stop: alpha = +steer_limit */
-    z[1] = s->state[IALPHA] + s->p.steer_limit; /* right stop: alpha = -steer_limit */
+    stop_event_indicators(s->state[IALPHA], &s->p, &z[0], &z[1]);
+}
+
+/* At an event: the contact mode from the located state (slave.py: _update_discrete_states). */
+static void plant_update_discrete_states(wmr_instance *w) {
+    PlantState *s = (PlantState *)w->state;
+    s->contact = stop_contact(s->state[IALPHA], s->state[IALPHA_DOT], &s->p);
 }
 
 const wmr_component WMR_COMPONENT = {
@@ -137,4 +143,5 @@ const wmr_component WMR_COMPONENT = {
     .set_states = plant_set_states,
     .derivatives = plant_derivatives,
     .event_indicators = plant_event_indicators,
+    .update_discrete_states = plant_update_discrete_states,
 };
