@@ -235,3 +235,63 @@ def pytest_unconfigure(config: pytest.Config) -> None:
 
 
 _EXIT_STATUS = pytest.StashKey[int]()
+
+
+# --- FMUs in C, other builders' conventions (tests/fmu_sources/c_*/) ----------------------
+
+
+def build_c_fmu(source_dir: Path, dest: Path) -> Path:
+    """Compile ``source_dir/<id>.c`` with gcc and zip it with its modelDescription.xml.
+
+    The FMU is ``dest/<id>.fmu`` with ``binaries/linux64/<id>.so`` (Linux x86-64 only; the
+    caller skips elsewhere). Built against fmpy's copy of the FMI 2.0 headers.
+    """
+    import shutil
+    import subprocess
+    import zipfile
+
+    import fmpy
+
+    (source,) = source_dir.glob("*.c")
+    model_id = source.stem
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        pytest.skip("gcc is not installed")
+    work = dest / f"{model_id}_build"
+    work.mkdir(parents=True, exist_ok=True)
+    library = work / f"{model_id}.so"
+    include = Path(fmpy.__file__).parent / "c-code"
+    subprocess.run(
+        [
+            gcc,
+            "-std=c99",
+            "-O2",
+            "-Wall",
+            "-Werror",
+            "-shared",
+            "-fPIC",
+            f"-I{include}",
+            str(source),
+            "-o",
+            str(library),
+        ],  # fmt: skip
+        check=True,
+        capture_output=True,
+    )
+    fmu = dest / f"{model_id}.fmu"
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.write(source_dir / "modelDescription.xml", "modelDescription.xml")
+        zf.write(library, f"binaries/linux64/{model_id}.so")
+        zf.write(source, f"sources/{source.name}")
+    return fmu
+
+
+@pytest.fixture(scope="session")
+def stair_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """tests/fmu_sources/c_stair: a C FMU that asks to terminate (like Reference-FMUs' Stair)
+    and has Integer, Boolean, Enumeration and String variables."""
+    import platform
+
+    if platform.system() != "Linux" or platform.machine() != "x86_64":
+        pytest.skip("the C test FMU is built for Linux x86-64 only")
+    return build_c_fmu(HELPER_FMU_SOURCES / "c_stair", tmp_path_factory.mktemp("c_fmus"))

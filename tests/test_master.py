@@ -496,12 +496,14 @@ def test_fmu_raising_in_do_step_stops_with_fmu_error_and_keeps_partial_results(
     assert list(private_tmp.iterdir()) == []  # and after a successful run
 
 
-def test_discard_from_do_step_stops_the_run(fmus):
-    with pytest.raises(FMUError) as info:
-        failing_system(fmus, mode=1).run()
-    assert info.value.status == "discard"
-    assert "discarded the step" in str(info.value)
-    assert info.value.result["time"][-1] == 0.5
+def test_do_step_false_ends_the_run_at_the_step_start(fmus):
+    # pythonfmu answers do_step -> False with fmi2Discard, fmi2Terminated true and the step's
+    # start as the last successful time: a request to end (tests/test_terminate.py), not an
+    # error. A discard without fmi2Terminated is still an FMUError (also there).
+    sim = failing_system(fmus, mode=1)
+    result = sim.run()
+    assert result["time"][-1] == 0.5
+    assert sim.termination is not None and sim.termination.instance == "fail"
 
 
 def test_failure_in_initialization_names_the_call_and_keeps_an_older_csv(fmus, tmp_path):

@@ -152,6 +152,7 @@ def _supervise(
     outcome = _read_outcome(outcome_file)
     if outcome is not None and not timed_out:
         if outcome["status"] == "ok":
+            sim.termination = outcome.get("termination")  # an FMU's request to end, if any
             return Result(outcome["data"])
         exc = _rebuild_exception(outcome)
         if isinstance(exc, WmrCosimError):
@@ -349,7 +350,9 @@ def _child_main(argv: list[str]) -> int:
             },
         )
         return 2 if isinstance(exc, WmrCosimError) else 1
-    _write_outcome(outcome_file, {"status": "ok", "data": result.data})
+    _write_outcome(
+        outcome_file, {"status": "ok", "data": result.data, "termination": sim.termination}
+    )
     return 0
 
 

@@ -28,6 +28,13 @@ It knows nothing about the models it runs. A run goes:
    ``record_interval`` and at the last step; it holds the latest values read.
 
 Status handling: ``fmi2Warning`` is logged and the run goes on. ``fmi2Discard`` from
+``fmi2DoStep`` with ``fmi2GetBooleanStatus(fmi2Terminated)`` true is the FMU's request to end
+the simulation (FMI 2.0 section 4.2.3; Reference-FMUs' Stair does it, and a pythonfmu slave
+whose ``do_step`` returns False): the run ends normally at the FMU's
+``fmi2LastSuccessfulTime`` t_s, see :class:`Termination`. When t_s is a communication point
+after t_n the others complete their steps up to it and a last row is recorded there; when it
+is within the current step the run ends at the last row recorded (a lone instance gets a last
+row at t_s itself, as ``fmpy.simulate_fmu`` records it). Any other ``fmi2Discard`` from
 ``fmi2DoStep`` stops the run with :class:`FMUError` (there is no retry with a smaller step).
 ``fmi2Error`` and ``fmi2Fatal`` stop the run with :class:`FMUError` naming the instance, the
 time, the call and the FMU's last log messages; that instance is never called again (not even
@@ -102,6 +109,7 @@ __all__ = [
     "CoSimulation",
     "Connection",
     "InstanceSpec",
+    "Termination",
     "guard_pythonfmu_module",
 ]
 
@@ -113,6 +121,7 @@ FMU_LOGGING = ("off", "error", "warning", "info", "debug")
 
 _STATUS_LABELS = ("ok", "warning", "discard", "error", "fatal", "pending")
 _OK, _WARNING, _DISCARD, _ERROR = 0, 1, 2, 3
+_FMI2_LAST_SUCCESSFUL_TIME, _FMI2_TERMINATED = 2, 3  # fmi2StatusKind values
 # Python logging level for each FMI status (OK messages become INFO or DEBUG, see fmu_logging).
 _STATUS_LEVELS = (
     logging.INFO,
@@ -203,6 +212,38 @@ def _grid_count(interval: float, base: float) -> int | None:
 
 # --------------------------------------------------------------------------------------------
 # The plan: everything check() derives from the specs and model descriptions.
+
+
+@dataclass(frozen=True)
+class Termination:
+    """An FMU asked to end the run (fmi2Discard from fmi2DoStep with fmi2Terminated true).
+
+    Attributes:
+        instance: the instance that asked.
+        requested_time: its ``fmi2LastSuccessfulTime`` [s], where it stopped.
+        end_time: time of the run's last recorded row [s] (``requested_time`` unless that
+            fell inside a communication step of several instances; see the module docstring).
+    """
+
+    instance: str
+    requested_time: float
+    end_time: float
+
+    def __str__(self) -> str:
+        text = (
+            f"instance '{self.instance}' asked to end the simulation at "
+            f"t={_fmt_time(self.requested_time)}"
+        )
+        if self.end_time != self.requested_time:
+            text += (
+                f"; that is inside a communication step, so the run ends at the last common "
+                f"point t={_fmt_time(self.end_time)}"
+            )
+        return text
+
+
+class _EndRun(Exception):  # noqa: N818 (control flow, not an error)
+    """Raised inside the loop when a termination request ends the run at once."""
 
 
 @dataclass
@@ -415,6 +456,7 @@ class _Slave:
         self.fn: dict[str, Callable[..., int]] = {}
         self.sink_id = 0
         self.warnings: dict[str, int] = {}  # FMI call -> number of fmi2Warning statuses
+        self.terminated_at: float | None = None  # fmi2LastSuccessfulTime of a request to end
 
     # -- loading ---------------------------------------------------------------------------
 
@@ -451,6 +493,8 @@ class _Slave:
             "fmi2SetBoolean",
             "fmi2GetBoolean",
             "fmi2SetString",
+            "fmi2GetBooleanStatus",
+            "fmi2GetRealStatus",
         ):
             self.fn[name] = _raw_function(self.fmu, name)
         self.logging_on = fmu_logging != "off"
@@ -629,6 +673,12 @@ class _Slave:
                     context,
                 )
             return
+        if status == _DISCARD and call == "fmi2DoStep" and self.terminated_at is None:
+            requested = self._termination_request(t)
+            if requested is not None:
+                self.terminated_at = requested
+                log.debug("%s asked to end the simulation at t=%s", self.name, _fmt_time(requested))
+                return
         label = _status_label(status)
         if status >= _ERROR:
             self.failed = True
@@ -636,6 +686,35 @@ class _Slave:
         if status == _DISCARD and call == "fmi2DoStep":
             what += " (the FMU discarded the step; the master does not retry with a smaller one)"
         raise self.error(what, call, t, status=label)
+
+    def _termination_request(self, t: float) -> float | None:
+        """After fmi2Discard from ``fmi2DoStep(t, h)``: where the FMU asks to end, or None.
+
+        None unless ``fmi2GetBooleanStatus(fmi2Terminated)`` answers OK and true and
+        ``fmi2GetRealStatus(fmi2LastSuccessfulTime)`` a time within ``[t, t + h]``.
+        """
+        flag = fmi2Boolean(fmi2False)
+        status = self.fn["fmi2GetBooleanStatus"](
+            self.component, _FMI2_TERMINATED, ctypes.byref(flag)
+        )
+        if status != _OK or not flag.value:
+            return None
+        when = fmi2Real(math.nan)
+        status = self.fn["fmi2GetRealStatus"](
+            self.component, _FMI2_LAST_SUCCESSFUL_TIME, ctypes.byref(when)
+        )
+        tol = _GRID_TOL * max(1.0, abs(t) + self.step_size)
+        if status != _OK or not t - tol <= when.value <= t + self.step_size + tol:
+            log.warning(
+                "%s: asked to terminate in fmi2DoStep(%s, %s) but reported the last "
+                "successful time %r; treated as a discarded step",
+                self.name,
+                _fmt_time(t),
+                _fmt_time(self.step_size),
+                when.value,
+            )
+            return None
+        return float(when.value)
 
     def call(self, name: str, t: float, *args: Any) -> None:
         self.check(self.fn[name](self.component, *args), name, t)
@@ -796,6 +875,7 @@ class CoSimulation:
         self.fmu_logging = fmu_logging
         self._md_cache: dict[tuple[Path, int, int], Any] = _MD_CACHE
         self._tmpdirs: list[Path] = []
+        self.termination: Termination | None = None  # set by run() when an FMU ended it
 
     # -- context management -----------------------------------------------------------------
 
@@ -1195,6 +1275,7 @@ class CoSimulation:
         ``err.result``, and ``output_csv`` (if given) holds them too.
         """
         plan = self._plan()
+        self.termination = None
         recorder = Recorder(plan.record_names, plan.n_rows)
         tmp = Path(tempfile.mkdtemp(prefix="wmr_cosim_"))
         self._tmpdirs.append(tmp)
@@ -1206,7 +1287,7 @@ class CoSimulation:
             self._instantiate(plan, tmp, slaves)  # fills slaves as it goes, for cleanup
             state = self._initialize(plan, slaves, recorder)
             self._loop(plan, slaves, state, recorder, writer)
-            t_end = self.start_time + plan.n_steps * self.base_step
+            t_end = float(recorder.rows[recorder.count - 1, 0])
             errors = [e for e in (s.shutdown(t_end) for s in slaves) if e is not None]
             if errors:
                 raise errors[0]
@@ -1364,6 +1445,7 @@ class CoSimulation:
         jacobi = self.algorithm == "jacobi"
         count = recorder.count
         next_record = min(every, n_steps)
+        stop_after = n_steps  # earlier when an FMU asks to end the run (_stop_step)
 
         bar = None
         if self.progress:
@@ -1409,6 +1491,9 @@ class CoSimulation:
                         status = ds(c, t, hh, fmi2True)
                         if status:
                             slave.check(status, "fmi2DoStep", t)
+                            if slave.terminated_at is not None:
+                                stop_after = self._stop_step(slave, n, stop_after)
+                                next_record = min(next_record, stop_after)
                     for (slave, c, _sr, _ivr, _nin, _ibuf, _copies, _sources, _ds, _hh, gr,
                          ovr, nout, cvr, cn, obuf, _gin, gout) in due:  # fmt: skip
                         if not recording:
@@ -1442,6 +1527,9 @@ class CoSimulation:
                         status = ds(c, t, hh, fmi2True)
                         if status:
                             slave.check(status, "fmi2DoStep", t)
+                            if slave.terminated_at is not None:
+                                stop_after = self._stop_step(slave, n, stop_after)
+                                next_record = min(next_record, stop_after)
                         if not recording:
                             ovr, nout = cvr, cn
                         if nout:
@@ -1453,6 +1541,11 @@ class CoSimulation:
 
                 n1 = n + 1
                 if n1 == next_record:
+                    if stop_after < n_steps:
+                        # an FMU asked to end here: this row is the last one and must be
+                        # complete (steps without a row read only the connected outputs)
+                        for s in slaves:
+                            s.read_outputs(t0 + n1 * h)
                     state[0] = t0 + n1 * h
                     if (
                         count >= n_rows
@@ -1464,7 +1557,9 @@ class CoSimulation:
                         take(state, rec_slots, out=rows[count], mode="clip")
                     count += 1
                     recorder.count = count
-                    next_record = n1 + every if n1 + every <= n_steps else n_steps
+                    if n1 >= stop_after:
+                        break
+                    next_record = n1 + every if n1 + every <= stop_after else stop_after
                 if housekeeping:
                     now = monotonic()
                     if now >= next_progress:
@@ -1476,7 +1571,61 @@ class CoSimulation:
                             next_flush = now + _FLUSH_PERIOD
                             writer.write(rows[writer.rows_written : count])
                             writer.flush()
+        except _EndRun:
+            count = self._last_row(slaves, state, recorder, rec_slots)
         finally:
             if bar is not None:
                 bar.update(n1 - shown)  # n1: the last macro step completed
                 bar.close()
+        self.termination = self._termination(slaves, recorder)
+
+    # -- an FMU's request to end the run -------------------------------------------------------
+
+    def _stop_step(self, slave: _Slave, n: int, stop_after: int) -> int:
+        """The macro step after which the run ends, for ``slave``'s request during step ``n``.
+
+        The request's time t_s lies in ``[t_n, t_n + m h]`` (checked by the slave). When it is
+        a later grid point, or past one, the others continue up to the last grid point
+        ``<= t_s`` and the slave is not due again before it. When it falls inside step n the
+        run ends at once (:class:`_EndRun`).
+        """
+        assert slave.terminated_at is not None
+        steps = (slave.terminated_at - self.start_time) / self.base_step
+        n_end = round(steps)
+        if abs(steps - n_end) > _GRID_TOL * max(1.0, abs(steps)):
+            n_end = math.floor(steps)
+        if n_end <= n:
+            raise _EndRun()
+        return min(stop_after, n_end)
+
+    def _last_row(
+        self, slaves: list[_Slave], state: np.ndarray, recorder: Recorder, slots: np.ndarray
+    ) -> int:
+        """After a request to end inside a step: a last row at t_s for a lone instance.
+
+        With several instances the others are at other times by now, so no row at t_s would
+        be consistent: the run ends at the last row recorded. Returns the row count.
+        """
+        slave = next(s for s in slaves if s.terminated_at is not None)
+        count = recorder.count
+        t_s = slave.terminated_at
+        last = recorder.rows[count - 1, 0]
+        if len(slaves) == 1 and t_s is not None and t_s > last + _GRID_TOL * max(1.0, abs(last)):
+            slave.read_outputs(t_s)
+            state[0] = t_s
+            np.take(state, slots, out=recorder.rows[count], mode="clip")
+            count += 1
+            recorder.count = count
+        return count
+
+    def _termination(self, slaves: list[_Slave], recorder: Recorder) -> Termination | None:
+        asked = [s for s in slaves if s.terminated_at is not None]
+        if not asked:
+            return None
+        first = min(asked, key=lambda s: s.terminated_at or 0.0)
+        assert first.terminated_at is not None
+        termination = Termination(
+            first.name, first.terminated_at, float(recorder.rows[recorder.count - 1, 0])
+        )
+        log.info("%s", termination)
+        return termination
