@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sys
 
 import numpy as np
@@ -135,3 +136,73 @@ def test_recorder_result_is_truncated_copy_until_full():
     assert partial["a.x"][0] == 1.0  # a copy, not a view of the buffer
     recorder.count = 3
     assert recorder.result().data is recorder.data
+
+
+# --- integer columns and the units sidecar -------------------------------------------------
+
+
+def test_integer_columns_are_written_as_integers_and_units_go_to_a_sidecar(tmp_path):
+    data = Result.from_columns(
+        {"time": [0.0, 0.5], "a.n": [97.0, -3.0], "a.flag": [1.0, 0.0], "a.x": [0.1, 2.0]}
+    ).data
+    result = Result(data, units={"time": "s", "a.x": "m"}, integer_names=["a.n", "a.flag"])
+    path = result.to_csv(tmp_path / "results.csv")
+    assert path.read_text() == "time,a.n,a.flag,a.x\n0.0,97,1,0.1\n0.5,-3,0,2.0\n"
+    sidecar = tmp_path / "results.units.json"
+    assert json.loads(sidecar.read_text()) == {
+        "time": "s",
+        "a.n": None,
+        "a.flag": None,
+        "a.x": "m",
+    }
+    back = Result.from_csv(path)
+    np.testing.assert_array_equal(back.data, result.data)
+    assert back.integer_names == {"a.n", "a.flag"}
+    assert back.units["a.x"] == "m"
+    assert back.to_csv(tmp_path / "again.csv").read_text() == path.read_text()
+
+
+def test_row_writer_writes_the_units_when_the_csv_appears_and_not_on_discard(tmp_path):
+    rows = np.array([[0.0, 5.0, 0.25]])
+    units = {"time": "s", "a.n": None, "a.x": "rad"}
+    writer = RowWriter(tmp_path / "kept.csv", ["a.n", "a.x"], units=units, integer_names=["a.n"])
+    writer.write(rows)
+    assert not (tmp_path / "kept.units.json").exists()  # not before the CSV exists
+    writer.close()
+    assert (tmp_path / "kept.csv").read_text() == "time,a.n,a.x\n0.0,5,0.25\n"
+    assert json.loads((tmp_path / "kept.units.json").read_text()) == units
+    dropped = RowWriter(tmp_path / "dropped.csv", ["a.n", "a.x"], units=units)
+    dropped.discard()
+    assert not (tmp_path / "dropped.units.json").exists()
+
+
+def test_master_records_integer_boolean_enumeration_as_integers_with_units(stair_fmu, tmp_path):
+    from wmr_cosim.master import CoSimulation, InstanceSpec
+
+    csv_path = tmp_path / "results.csv"
+    sim = CoSimulation(
+        [InstanceSpec("stair", stair_fmu, parameters={"stop_at": 0.3, "offset": 95})],
+        [],
+        stop_time=1.0,
+        base_step=0.1,
+        output_csv=csv_path,
+    )
+    result = sim.run()
+    lines = csv_path.read_text().splitlines()
+    # the C FMU's outputs in model-description order: y (Real), counter, odd, phase
+    assert lines[0] == "time,stair.y,stair.counter,stair.odd,stair.phase"
+    # time is t0 + n h (3 * 0.1 is 0.30000000000000004); y is the FMU's own stop_at
+    assert lines[1:] == [
+        "0.0,0.0,95,1,1",
+        "0.1,0.1,96,0,1",
+        "0.2,0.2,97,1,1",
+        "0.30000000000000004,0.3,98,0,2",
+    ]
+    assert json.loads((tmp_path / "results.units.json").read_text()) == {
+        "time": "s",
+        "stair.y": "s",
+        "stair.counter": None,
+        "stair.odd": None,
+        "stair.phase": None,
+    }
+    assert result.integer_names == {"stair.counter", "stair.odd", "stair.phase"}

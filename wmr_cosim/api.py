@@ -130,8 +130,10 @@ class SimulationResult(Result):
         *,
         monolithic: bool = False,
         wall_time: float | None = None,
+        units: dict[str, str | None] | None = None,
+        integer_names: Sequence[str] = (),
     ):
-        super().__init__(data)
+        super().__init__(data, units=units, integer_names=integer_names)
         self.scenario = scenario
         self.monolithic = monolithic
         self.wall_time = wall_time
@@ -647,10 +649,20 @@ def simulate(
                     raw = sim.run()
         except WmrCosimError as err:
             if err.result is not None and not isinstance(err.result, SimulationResult):
-                err.result = SimulationResult(err.result.data, s)
+                err.result = SimulationResult(
+                    err.result.data,
+                    s,
+                    units=err.result.units,
+                    integer_names=tuple(err.result.integer_names),
+                )
             raise
     return SimulationResult(
-        raw.data, s, monolithic=monolithic, wall_time=_time.perf_counter() - started
+        raw.data,
+        s,
+        monolithic=monolithic,
+        wall_time=_time.perf_counter() - started,
+        units=raw.units,
+        integer_names=tuple(raw.integer_names),
     )
 
 

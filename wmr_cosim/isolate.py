@@ -153,7 +153,7 @@ def _supervise(
     if outcome is not None and not timed_out:
         if outcome["status"] == "ok":
             sim.termination = outcome.get("termination")  # an FMU's request to end, if any
-            return Result(outcome["data"])
+            return Result(outcome["data"], **outcome.get("columns", {}))
         exc = _rebuild_exception(outcome)
         if isinstance(exc, WmrCosimError):
             partial = outcome.get("partial")
@@ -351,7 +351,13 @@ def _child_main(argv: list[str]) -> int:
         )
         return 2 if isinstance(exc, WmrCosimError) else 1
     _write_outcome(
-        outcome_file, {"status": "ok", "data": result.data, "termination": sim.termination}
+        outcome_file,
+        {
+            "status": "ok",
+            "data": result.data,
+            "termination": sim.termination,
+            "columns": {"units": result.units, "integer_names": sorted(result.integer_names)},
+        },
     )
     return 0
 

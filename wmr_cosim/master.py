@@ -289,6 +289,8 @@ class _Plan:
     record_names: list[str]
     record_slots: np.ndarray
     n_slots: int
+    record_units: dict[str, str | None] = field(default_factory=dict)  # "time" included
+    integer_names: list[str] = field(default_factory=list)  # Integer/Boolean/Enumeration
 
     @property
     def n_rows(self) -> int:
@@ -1087,6 +1089,11 @@ class CoSimulation:
                 [0] + [slots[(ip.name, v.name)] for ip, v in recorded], dtype=np.intp
             ),
             n_slots=next_slot,
+            record_units={
+                "time": "s",
+                **{f"{ip.name}.{v.name}": _unit(v) for ip, v in recorded},
+            },
+            integer_names=[f"{ip.name}.{v.name}" for ip, v in recorded if v.type != "Real"],
         )
 
     def _check_time_grid(self) -> tuple[int, int]:
@@ -1276,14 +1283,15 @@ class CoSimulation:
         """
         plan = self._plan()
         self.termination = None
-        recorder = Recorder(plan.record_names, plan.n_rows)
+        columns = {"units": plan.record_units, "integer_names": plan.integer_names}
+        recorder = Recorder(plan.record_names, plan.n_rows, **columns)
         tmp = Path(tempfile.mkdtemp(prefix="wmr_cosim_"))
         self._tmpdirs.append(tmp)
         slaves: list[_Slave] = []
         writer: RowWriter | None = None
         try:
             if self.output_csv is not None:
-                writer = RowWriter(self.output_csv, plan.record_names)
+                writer = RowWriter(self.output_csv, plan.record_names, **columns)
             self._instantiate(plan, tmp, slaves)  # fills slaves as it goes, for cleanup
             state = self._initialize(plan, slaves, recorder)
             self._loop(plan, slaves, state, recorder, writer)

@@ -1,15 +1,23 @@
 """Simulation results: a NumPy structured array, its CSV form, and the incremental writer.
 
 A :class:`Result` has a field ``"time"`` followed by one float64 field per recorded
-``"instance.variable"`` (Integer and Boolean values recorded as floats). Its CSV form has the
-header ``time,instance.variable,...`` and writes each float with ``repr``, the shortest text
-that reads back to the same float64, so a CSV round trip is exact.
+``"instance.variable"`` (Integer, Boolean and Enumeration values are held as floats, which
+represent every 32-bit integer exactly). Its CSV form has the header
+``time,instance.variable,...`` and writes each Real with ``repr``, the shortest text that reads
+back to the same float64, so a CSV round trip is exact; Integer, Boolean (0/1) and Enumeration
+columns (``Result.integer_names``) are written as integers (``97``, not ``97.0``).
+
+Units do not go into the CSV (a second header line is not CSV convention): they go into a
+sidecar ``<stem>.units.json`` next to it (``results.units.json`` for ``results.csv``), one JSON
+object ``{"time": "s", "plant.x": "m", "stair.counter": null, ...}`` with ``null`` for a
+variable without a unit (see :func:`units_path`).
 """
 
 from __future__ import annotations
 
 import csv
 import io
+import json
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -19,7 +27,7 @@ import numpy as np
 
 from wmr_cosim.errors import ScenarioError, WmrCosimError
 
-__all__ = ["Recorder", "Result", "RowWriter", "partial_path"]
+__all__ = ["Recorder", "Result", "RowWriter", "partial_path", "units_path", "write_units"]
 
 
 def _dtype(names: Sequence[str]) -> np.dtype:
@@ -36,12 +44,24 @@ class Result:
     Args:
         data: NumPy structured array whose first field is ``"time"``, then one float64 field
             per recorded ``"instance.variable"``.
+        units: column name -> unit (None: no unit), e.g. from the FMUs' model descriptions;
+            :meth:`to_csv` writes it to the sidecar ``<stem>.units.json``.
+        integer_names: the columns that hold Integer, Boolean or Enumeration values;
+            :meth:`to_csv` writes them as integers.
     """
 
-    def __init__(self, data: np.ndarray):
+    def __init__(
+        self,
+        data: np.ndarray,
+        *,
+        units: dict[str, str | None] | None = None,
+        integer_names: Sequence[str] = (),
+    ):
         if data.dtype.names is None or data.dtype.names[:1] != ("time",):
             raise ValueError("a Result needs a structured array whose first field is 'time'")
         self._data = data
+        self.units: dict[str, str | None] = dict(units or {})
+        self.integer_names: frozenset[str] = frozenset(integer_names)
 
     @classmethod
     def from_columns(cls, columns: dict[str, Sequence[float] | np.ndarray]) -> Result:
@@ -102,14 +122,21 @@ class Result:
     def to_csv(self, path: str | Path) -> Path:
         """Write ``time,instance.variable,...`` with exact (repr) floats; returns the path.
 
+        Integer columns (:attr:`integer_names`) are written as integers; with :attr:`units`
+        the sidecar :func:`units_path` is written too.
+
         Args:
             path: the CSV file to write (replaced if it exists; its folder must exist).
         """
         path = Path(path)
+        names = self._data.dtype.names
         with path.open("w", newline="") as fh:
-            fh.write(_header(self._data.dtype.names))
-            width = len(self._data.dtype.names)
-            fh.write(_format_rows(self._data.view(np.float64).reshape(len(self._data), width)))
+            fh.write(_header(names))
+            width = len(names)
+            flat = self._data.view(np.float64).reshape(len(self._data), width)
+            fh.write(_format_rows(flat, _integer_columns(names, self.integer_names)))
+        if self.units:
+            write_units(path, {name: self.units.get(name) for name in names})
         return path
 
     @classmethod
@@ -136,6 +163,7 @@ class Result:
         body = [line for line in lines[1:] if line.strip()]
         data = np.empty(len(body), dtype=_dtype(names))
         flat = data.view(np.float64).reshape(len(body), len(names))
+        integral = [True] * len(names)  # columns whose every cell is written as an integer
         for i, line in enumerate(body):
             cells = line.split(",")
             if len(cells) != len(names):
@@ -146,7 +174,20 @@ class Result:
                 flat[i] = [float(c) for c in cells]
             except ValueError as exc:
                 raise ScenarioError(f"line {i + 2}: {exc}", file=path) from exc
-        return cls(data)
+            for j, cell in enumerate(cells):
+                if integral[j] and not cell.strip().lstrip("+-").isdigit():
+                    integral[j] = False
+        units = None
+        sidecar = units_path(path)
+        if sidecar.is_file():
+            try:
+                units = json.loads(sidecar.read_text())
+            except (OSError, ValueError) as exc:
+                raise ScenarioError(f"cannot read the units: {exc}", file=sidecar) from exc
+            if not isinstance(units, dict):
+                raise ScenarioError("expected a JSON object name -> unit", file=sidecar)
+        integer_names = [n for n, whole in zip(names[1:], integral[1:], strict=True) if whole]
+        return cls(data, units=units, integer_names=integer_names if body else ())
 
     def to_pandas(self) -> Any:
         """A pandas DataFrame indexed by time (needs pandas, which is not a dependency).
@@ -175,9 +216,37 @@ def _header(names: Sequence[str]) -> str:
 _WRITE_ROWS = 1000  # rows formatted at a time by RowWriter.write
 
 
-def _format_rows(rows: np.ndarray) -> str:
+def _integer_columns(names: Sequence[str], integer_names: frozenset[str]) -> tuple[int, ...]:
+    return tuple(j for j, name in enumerate(names) if name in integer_names)
+
+
+def _format_rows(rows: np.ndarray, integer_columns: Sequence[int] = ()) -> str:
     # tolist() yields Python floats whose repr is the shortest exact form ('0.1', 'nan').
-    return "".join(",".join(map(repr, row)) + "\n" for row in rows.tolist())
+    if not integer_columns:
+        return "".join(",".join(map(repr, row)) + "\n" for row in rows.tolist())
+    lines = []
+    for row in rows.tolist():
+        for j in integer_columns:
+            value = row[j]
+            if value == value:  # NaN (a row never filled) stays 'nan'
+                row[j] = int(value)
+        lines.append(",".join(map(repr, row)) + "\n")
+    return "".join(lines)
+
+
+def units_path(csv_path: str | Path) -> Path:
+    """The units sidecar of a results CSV: ``results.csv`` -> ``results.units.json``."""
+    csv_path = Path(csv_path)
+    return csv_path.with_name(csv_path.stem + ".units.json")
+
+
+def write_units(csv_path: str | Path, units: dict[str, str | None]) -> Path:
+    """Write the units sidecar of ``csv_path`` (column -> unit or None); returns its path."""
+    target = units_path(csv_path)
+    tmp = target.with_name(target.name + ".partial")
+    tmp.write_text(json.dumps(units, indent=1) + "\n")
+    os.replace(tmp, target)
+    return target
 
 
 def partial_path(path: Path) -> Path:
@@ -192,17 +261,27 @@ class Recorder:
     single ``numpy.take`` and nothing is allocated per step.
     """
 
-    def __init__(self, names: Sequence[str], n_rows: int):
+    def __init__(
+        self,
+        names: Sequence[str],
+        n_rows: int,
+        *,
+        units: dict[str, str | None] | None = None,
+        integer_names: Sequence[str] = (),
+    ):
         self.names = ["time", *names]
         self.data = np.full(n_rows, np.nan, dtype=_dtype(self.names))
         self.rows = self.data.view(np.float64).reshape(n_rows, len(self.names))
         self.count = 0
+        self.units = units
+        self.integer_names = tuple(integer_names)
 
     def result(self) -> Result:
         """The rows recorded so far (a copy when the run stopped early)."""
+        meta: dict[str, Any] = {"units": self.units, "integer_names": self.integer_names}
         if self.count == len(self.data):
-            return Result(self.data)
-        return Result(self.data[: self.count].copy())
+            return Result(self.data, **meta)
+        return Result(self.data[: self.count].copy(), **meta)
 
 
 class RowWriter:
@@ -213,10 +292,19 @@ class RowWriter:
     says so in its error message.
     """
 
-    def __init__(self, path: str | Path, names: Sequence[str]):
+    def __init__(
+        self,
+        path: str | Path,
+        names: Sequence[str],
+        *,
+        units: dict[str, str | None] | None = None,
+        integer_names: Sequence[str] = (),
+    ):
         self.path = Path(path)
         self.partial = partial_path(self.path)
         self.rows_written = 0
+        self.units = units  # written to units_path(path) when the CSV appears (close)
+        self._integer_columns = _integer_columns(["time", *names], frozenset(integer_names))
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._fh = self.partial.open("w", newline="")
@@ -231,7 +319,7 @@ class RowWriter:
         # in slices: formatting goes through Python floats and strings, about 80 bytes per
         # value, so a whole flush period of a fast run at once would cost tens of MB
         for start in range(0, len(rows), _WRITE_ROWS):
-            self._fh.write(_format_rows(rows[start : start + _WRITE_ROWS]))
+            self._fh.write(_format_rows(rows[start : start + _WRITE_ROWS], self._integer_columns))
         self.rows_written += len(rows)
 
     def flush(self) -> None:
@@ -243,6 +331,8 @@ class RowWriter:
         if not self._fh.closed:
             self._fh.close()
             os.replace(self.partial, self.path)
+            if self.units is not None:
+                write_units(self.path, self.units)
         return self.path
 
     def discard(self) -> None:
