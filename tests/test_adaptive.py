@@ -189,7 +189,7 @@ def test_cli_run_with_algorithm_adaptive(built_fmus, tmp_path):
     steps = Result.from_csv(out / "steps.csv")
     assert step_statistics(steps)["rejected"] > 0
     assert (out / "steps.png").is_file()
-    assert json.loads((out / "summary.json").read_text())["wall_time_s"] > 0
+    assert json.loads((out / "timing.json").read_text())["wall_time_s"] > 0
 
 
 # --- scenario files ---------------------------------------------------------------------------

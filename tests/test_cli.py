@@ -34,7 +34,9 @@ def test_run_writes_results_plots_and_summary(tmp_path):
     assert result["time"][-1] == 0.3
     assert (tmp_path / "paper_fig3_velocity_loop.png").stat().st_size > 10_000
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["real_time_factor"] > 0
+    assert "peak_abs_alpha" in summary and "wall_time_s" not in summary  # results only
+    timing = json.loads((tmp_path / "timing.json").read_text())
+    assert timing["real_time_factor"] > 0 and timing["wall_time_s"] > 0
 
 
 def test_default_run_is_fig4_and_set_overrides_apply(tmp_path):

@@ -722,7 +722,8 @@ def plot(
 def summary(result: Result, *, scenario: Scenario | str | Path | None = None) -> dict[str, float]:
     """The key numbers of a run, as printed by ``wmr-cosim run`` (SI units).
 
-    ``final_e_x``, ``final_e_y``, ``final_e_theta`` (last row), ``max_abs_e_y_minus_eq12``
+    ``final_along_track_position`` (e_x, the along-track coordinate), ``final_e_y``,
+    ``final_e_theta`` (last row), ``max_abs_e_y_minus_eq12``
     (largest deviation from the triple-pole solution of eq. (12) started from the run's own
     first row), ``peak_abs_alpha``, ``max_abs_omega_steer_minus_eq8``; each only when the
     scenario has the instances and the result the columns it needs.

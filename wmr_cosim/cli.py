@@ -1,7 +1,9 @@
 """The ``wmr-cosim`` command: build, run, info, validate.
 
-User errors (bad scenario, bad connection, failing FMU) print one clear message and exit
-with status 2 (1 for a failed build), without a traceback.
+Exit status, the same for every command: 0 success; 2 a user error (bad scenario, bad
+connection, an FMU that fails or does not validate, an unknown component, a platform without
+binaries), reported in one message without a traceback; 130 interrupted (Ctrl-C). 1 is left
+to Python itself: an unexpected internal error, with its traceback.
 """
 
 from __future__ import annotations
@@ -13,10 +15,12 @@ import logging
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from .errors import FMUError, WmrCosimError
 
 EXIT_USER_ERROR = 2
+EXIT_INTERRUPTED = 130
 
 # modules that define more subcommands through add_subcommand(subparsers)
 FEATURE_COMMANDS = (
@@ -50,7 +54,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
         build.build(args.names or None, args.dest, args.force, editions=editions)
     except build.BuildError as err:
         print(f"wmr-cosim build: error: {err}", file=sys.stderr)
-        return 1
+        return EXIT_USER_ERROR
     return 0
 
 
@@ -59,28 +63,71 @@ def _print(args: argparse.Namespace, text: str) -> None:
         print(text)
 
 
-def _cmd_run(args: argparse.Namespace) -> int:
-    from . import robot
+def _show_progress(args: argparse.Namespace) -> bool:
+    """A progress bar only for a person watching: not with -q/--no-progress, not into a file."""
+    return not (args.quiet or args.no_progress) and sys.stderr.isatty()
+
+
+def _run_scenario(args: argparse.Namespace) -> Any:
+    """The scenario of ``run`` with ``--set`` and the time and output options applied."""
+    from .api import configure
     from .scenario import load, parse_override
 
-    scenario = load(args.scenario or default_scenario())  # TOML, or SSP by suffix
+    scenario = load(args.scenario or default_scenario())  # TOML, SSP or one FMU, by suffix
     scenario = scenario.with_overrides(dict(parse_override(s) for s in args.set))
+    output = None
+    if args.output_variables:
+        output = [n.strip() for item in args.output_variables for n in item.split(",") if n]
+        if len(scenario.instances) == 1:  # one FMU: plain variable names as in fmpy simulate
+            (inst,) = scenario.instances
+            output = [n if "." in n else f"{inst}.{n}" for n in output]
+    return configure(
+        scenario,
+        start_time=args.start_time,
+        stop_time=args.stop_time,
+        step_size=args.step_size,
+        output_interval=args.output_interval,
+        output=output,
+    )
+
+
+def _failure_note(csv_path: Path, err: FMUError, written_before: float | None) -> str:
+    """What is true about the results file after a failed run (the error may say it already)."""
+    if str(csv_path) in str(err):
+        return ""  # the master's message says how many rows were saved where
+    if not csv_path.is_file():
+        return f"no rows were computed; {csv_path} was not written"
+    if written_before is not None and csv_path.stat().st_mtime_ns == written_before:
+        return f"no rows were computed; {csv_path} is from an earlier run and was left as it was"
+    return f"results up to the failure are in {csv_path}"
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from . import robot
+
+    scenario = _run_scenario(args)
     out_dir = Path(args.out or Path("results") / scenario.name)
     out_dir.mkdir(parents=True, exist_ok=True)
     csv_path = out_dir / "results.csv"
+    before = csv_path.stat().st_mtime_ns if csv_path.is_file() else None
     started = time.perf_counter()
+    termination = None
     if args.monolithic:
         from .monolithic import run_monolithic
 
+        if args.real_time is not None:
+            print("wmr-cosim run: error: --real-time paces co-simulations only", file=sys.stderr)
+            return EXIT_USER_ERROR
         result = run_monolithic(scenario)
         result.to_csv(csv_path)
         mode = "monolithic reference (scipy DOP853, rtol 1e-10)"
     else:
         sim = scenario.cosimulation(
             output_csv=csv_path,
-            progress=not args.quiet,
+            progress=_show_progress(args),
             fmu_logging=args.log_level,
             algorithm=args.algorithm,
+            real_time=args.real_time,
         )
         try:
             with sim:
@@ -92,13 +139,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
                     result = sim.run()
         except FMUError as err:
             print(f"wmr-cosim: error: {err}", file=sys.stderr)
-            print(f"wmr-cosim: results up to the failure are in {csv_path}", file=sys.stderr)
+            note = _failure_note(csv_path, err, before)
+            if note:
+                print(f"wmr-cosim: {note}", file=sys.stderr)
             return EXIT_USER_ERROR
+        termination = getattr(sim, "termination", None)
         mode = f"co-simulation ({args.algorithm or scenario.algorithm})"
     wall = time.perf_counter() - started
+    simulated = float(result["time"][-1] - result["time"][0]) if len(result) else 0.0
     numbers = robot.summary(result, scenario)
-    numbers["wall_time_s"] = wall
-    numbers["real_time_factor"] = (scenario.stop_time - scenario.start_time) / wall
+    # summary.json holds results only (two identical runs give identical files); how long the
+    # run took is in timing.json. real_time_factor = simulated time / wall-clock time.
+    timing = {"wall_time_s": wall, "real_time_factor": simulated / wall if wall > 0 else None}
     plots = [] if args.no_plot else robot.plot(result, scenario, out_dir)
     adaptive = not args.monolithic and (args.algorithm or scenario.algorithm) == "adaptive"
     if adaptive and not args.no_plot and (out_dir / "steps.csv").is_file():
@@ -106,11 +158,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
         plots.append(plot_steps(out_dir / "steps.csv", out_dir / "steps.png"))
     (out_dir / "summary.json").write_text(json.dumps(numbers, indent=2) + "\n")
-    _print(
-        args, f"{scenario.name}: {mode}, {scenario.stop_time - scenario.start_time:g} s simulated"
-    )
-    for key, value in numbers.items():
-        _print(args, f"  {key:32s} {value: .6g}")
+    (out_dir / "timing.json").write_text(json.dumps(timing, indent=2) + "\n")
+    _print(args, f"{scenario.name}: {mode}, {simulated:g} s simulated")
+    if termination is not None:
+        _print(args, f"  ended early: {termination}")
+    for key, value in {**numbers, **timing}.items():
+        _print(args, f"  {key:32s} {value: .6g}" if value is not None else f"  {key:32s} n/a")
     _print(args, f"  results: {csv_path}")
     for p in plots:
         _print(args, f"  plot:    {p}")
@@ -120,6 +173,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_info(args: argparse.Namespace) -> int:
     from .scenario import load
 
+    if args.scenario is not None and args.scenario.suffix.lower() == ".fmu":
+        from .fmu_scenario import describe_fmu
+
+        print(describe_fmu(args.scenario))
+        return 0
     scenario = load(args.scenario or default_scenario())
     sim = scenario.cosimulation()
     with sim:
@@ -168,15 +226,19 @@ def _cmd_validate(args: argparse.Namespace) -> int:
                 print(f"  {problem}")
         else:
             print(f"{path}: no problems found")
-    return 1 if failed else 0
+    return EXIT_USER_ERROR if failed else 0
 
 
 def make_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for docs and tests)."""
+    from . import __version__
+
     parser = argparse.ArgumentParser(
         prog="wmr-cosim",
         description="FMI co-simulation of Petrov's tricycle mobile robot (IECON'91)",
+        epilog="exit status: 0 success, 2 user error, 130 interrupted",
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("build", help="build the component FMUs into fmus/ (only what changed)")
@@ -197,8 +259,13 @@ def make_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=_cmd_build)
 
-    p = sub.add_parser("run", help="run a scenario (default: the paper's Fig. 4)")
-    p.add_argument("scenario", nargs="?", type=Path, help="scenario TOML file or SSP archive")
+    p = sub.add_parser("run", help="run a scenario or one FMU (default: the paper's Fig. 4)")
+    p.add_argument(
+        "scenario",
+        nargs="?",
+        type=Path,
+        help="scenario TOML file, SSP archive, or one FMU (run alone, its default experiment)",
+    )
     p.add_argument("--out", type=Path, help="output folder (default: results/<scenario name>)")
     p.add_argument(
         "--set",
@@ -206,6 +273,31 @@ def make_parser() -> argparse.ArgumentParser:
         default=[],
         metavar="INSTANCE.VARIABLE=VALUE",
         help="override a parameter or start value (repeatable)",
+    )
+    p.add_argument("--start-time", type=float, metavar="S", help="start time [s]")
+    p.add_argument("--stop-time", type=float, metavar="S", help="stop time [s]")
+    p.add_argument("--step-size", type=float, metavar="S", help="base communication step [s]")
+    p.add_argument(
+        "--output-interval",
+        type=float,
+        metavar="S",
+        help="recording interval [s], a multiple of the step size",
+    )
+    p.add_argument(
+        "--output-variables",
+        nargs="+",
+        metavar="NAME",
+        help="variables to record: instance.variable (or variable, for one FMU); "
+        "default: all outputs",
+    )
+    p.add_argument(
+        "--real-time",
+        type=float,
+        nargs="?",
+        const=1.0,
+        metavar="FACTOR",
+        help="pace the run against the wall clock, FACTOR x real time (default 1); "
+        "warns when it falls behind",
     )
     p.add_argument("--no-plot", action="store_true", help="do not draw plots")
     p.add_argument(
@@ -226,6 +318,11 @@ def make_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
     p.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="no progress bar (there is none anyway when stderr is not a terminal)",
+    )
+    p.add_argument(
         "--isolate",
         action="store_true",
         help="run the co-simulation in a child process: an FMU that crashes or hangs is "
@@ -239,8 +336,16 @@ def make_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=_cmd_run)
 
-    p = sub.add_parser("info", help="instances, connections, execution order, step sizes")
-    p.add_argument("scenario", nargs="?", type=Path, help="scenario TOML file or SSP archive")
+    p = sub.add_parser(
+        "info",
+        help="a scenario's instances, connections, order and steps; an FMU's variables",
+    )
+    p.add_argument(
+        "scenario",
+        nargs="?",
+        type=Path,
+        help="scenario TOML file, SSP archive, or an FMU (variables, units, capabilities)",
+    )
     p.set_defaults(func=_cmd_info)
 
     p = sub.add_parser("validate", help="fmpy validate over the FMUs (default: ours)")
@@ -274,7 +379,23 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USER_ERROR
     except KeyboardInterrupt:
         print("wmr-cosim: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        # the reader went away (`wmr-cosim info | head`): nothing is wrong with the command
+        _silence_stdout()
+        return 0
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so that the final flush cannot raise BrokenPipeError again."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):  # stdout is not a real file (tests): nothing to silence
+        pass
 
 
 def entry() -> None:
@@ -290,8 +411,11 @@ def entry() -> None:
 
     code = main()
     logging.shutdown()
-    sys.stdout.flush()
-    sys.stderr.flush()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except BrokenPipeError:  # `wmr-cosim ... | head`: the rest was not wanted
+            _silence_stdout()
     os._exit(code)
 
 

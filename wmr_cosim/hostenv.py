@@ -198,7 +198,7 @@ def _cmd_host_env(args: argparse.Namespace) -> int:
     print(format_environment(env, "json" if args.json else shell))
     if not env.ok:
         print("wmr-cosim host-env: no settings make these FMUs work there", file=sys.stderr)
-        return 1
+        return 2  # a user error: the platform asked for cannot run these FMUs
     return 0
 
 

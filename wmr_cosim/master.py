@@ -139,6 +139,7 @@ _PROGRESS_PERIOD = 0.1  # s of wall time between progress-bar updates
 _FLUSH_PERIOD = 1.0  # s of wall time between CSV flushes (the promise is at most 2 s)
 _LOG_LINES = 5  # FMU log messages quoted in an FMUError
 _MAX_SCHEDULE = 10_000  # longest common period of the step multiples given a per-phase list
+_REAL_TIME_SLACK = 0.05  # s of wall time a paced run may lag before it says it fell behind
 
 
 @dataclass
@@ -839,6 +840,7 @@ class CoSimulation:
         output_csv: str | Path | None = None,
         progress: bool = False,
         fmu_logging: str = "warning",
+        real_time: float | None = None,
     ):
         """Describe a co-simulation; nothing is loaded until :meth:`check` or :meth:`run`.
 
@@ -862,6 +864,10 @@ class CoSimulation:
                 ``"wmr_cosim.fmu"``: ``"off"`` (FMU logging switched off entirely, so an
                 FMUError cannot quote the FMU), ``"error"``, ``"warning"``, ``"info"`` or
                 ``"debug"``.
+            real_time: pace the run against the wall clock: ``FACTOR`` simulated seconds per
+                wall-clock second (1.0: real time; None: as fast as possible). The master
+                sleeps before a macro step that would run ahead; when the run falls behind by
+                more than 0.05 s it logs a warning once, and the largest lag at the end.
         """
         self.instances = list(instances)
         self.connections = list(connections)
@@ -875,6 +881,12 @@ class CoSimulation:
         self.output_csv = None if output_csv is None else Path(output_csv)
         self.progress = progress
         self.fmu_logging = fmu_logging
+        if real_time is not None and not (math.isfinite(real_time) and real_time > 0):
+            raise ScenarioError(
+                f"expected a positive factor (simulated s per wall-clock s), got {real_time!r}",
+                field="real_time",
+            )
+        self.real_time = real_time
         self._md_cache: dict[tuple[Path, int, int], Any] = _MD_CACHE
         self._tmpdirs: list[Path] = []
         self.termination: Termination | None = None  # set by run() when an FMU ended it
@@ -1460,10 +1472,12 @@ class CoSimulation:
             from tqdm import tqdm
 
             bar = tqdm(total=n_steps, unit="step", desc="co-simulation", leave=True)
-        housekeeping = bar is not None or writer is not None
+        pace = self.real_time  # simulated s per wall-clock s, or None
+        housekeeping = bar is not None or writer is not None or pace is not None
         monotonic = _time.monotonic
-        next_progress = next_flush = monotonic()
+        next_progress = next_flush = wall0 = monotonic()
         shown = n1 = 0
+        lag_max, lag_time = 0.0, t0
 
         try:
             for n in range(n_steps):
@@ -1565,11 +1579,24 @@ class CoSimulation:
                         take(state, rec_slots, out=rows[count], mode="clip")
                     count += 1
                     recorder.count = count
-                    if n1 >= stop_after:
-                        break
                     next_record = n1 + every if n1 + every <= stop_after else stop_after
                 if housekeeping:
                     now = monotonic()
+                    if pace is not None:
+                        due_wall = wall0 + n1 * h / pace
+                        if now < due_wall:
+                            _time.sleep(due_wall - now)
+                            now = monotonic()
+                        elif now - due_wall > lag_max:
+                            if lag_max <= _REAL_TIME_SLACK < now - due_wall:
+                                log.warning(
+                                    "real time: the run fell behind the wall clock by %.3g s "
+                                    "at t=%s (it cannot keep %g x real time)",
+                                    now - due_wall,
+                                    _fmt_time(t0 + n1 * h),
+                                    pace,
+                                )
+                            lag_max, lag_time = now - due_wall, t0 + n1 * h
                     if now >= next_progress:
                         next_progress = now + _PROGRESS_PERIOD
                         if bar is not None:
@@ -1579,12 +1606,20 @@ class CoSimulation:
                             next_flush = now + _FLUSH_PERIOD
                             writer.write(rows[writer.rows_written : count])
                             writer.flush()
+                if n1 >= stop_after:  # an FMU asked to end here (the last row is recorded)
+                    break
         except _EndRun:
             count = self._last_row(slaves, state, recorder, rec_slots)
         finally:
             if bar is not None:
                 bar.update(n1 - shown)  # n1: the last macro step completed
                 bar.close()
+        if pace is not None and lag_max > _REAL_TIME_SLACK:
+            log.warning(
+                "real time: the largest lag behind the wall clock was %.3g s (at t=%s)",
+                lag_max,
+                _fmt_time(lag_time),
+            )
         self.termination = self._termination(slaves, recorder)
 
     # -- an FMU's request to end the run -------------------------------------------------------

@@ -96,9 +96,14 @@ def summary(result: Result, scenario: Scenario) -> dict[str, float]:
     motor = _role(scenario, "MotorControl")
     names = set(result.names)
     if path is not None:
-        for e in ("e_x", "e_y", "e_theta"):
+        # e_x is the along-track coordinate of eq. (4) (how far along the path), not an error
+        for e, key in (
+            ("e_x", "final_along_track_position"),
+            ("e_y", "final_e_y"),
+            ("e_theta", "final_e_theta"),
+        ):
             if f"{path}.{e}" in names:
-                out[f"final_{e}"] = float(result[f"{path}.{e}"][-1])
+                out[key] = float(result[f"{path}.{e}"][-1])
         ref = cross_track_reference(result, scenario) if f"{path}.e_y" in names else None
         if ref is not None:
             out["max_abs_e_y_minus_eq12"] = float(np.max(np.abs(result[f"{path}.e_y"] - ref)))

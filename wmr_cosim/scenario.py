@@ -194,6 +194,7 @@ class Scenario:
         rebuild: bool = True,
         algorithm: str | None = None,
         base_step: float | None = None,
+        real_time: float | None = None,
     ):
         """Build the :class:`~wmr_cosim.master.CoSimulation` for this scenario.
 
@@ -207,6 +208,8 @@ class Scenario:
             algorithm: ``"gauss-seidel"``, ``"jacobi"`` or ``"adaptive"`` instead of the
                 scenario's (None: the scenario's).
             base_step: base step [s] instead of the scenario's (None: the scenario's).
+            real_time: pace the run at this many simulated seconds per wall-clock second
+                (None: as fast as possible); not with the adaptive algorithm.
         """
         from .master import Connection, CoSimulation, InstanceSpec
 
@@ -227,6 +230,12 @@ class Scenario:
         if (algorithm or self.algorithm) == "adaptive":
             from .adaptive import AdaptiveCoSimulation, AdaptiveSettings
 
+            if real_time is not None:
+                raise ScenarioError(
+                    "real-time pacing runs with the gauss-seidel and jacobi algorithms, "
+                    "not with adaptive",
+                    field="algorithm",
+                )
             make = AdaptiveCoSimulation
             settings = self.adaptive or AdaptiveSettings()
             # the nominal table uses scenario names, the master the FMU's
@@ -246,6 +255,7 @@ class Scenario:
             progress=progress,
             fmu_logging=fmu_logging,
             **extra,
+            **({"real_time": real_time} if real_time is not None else {}),
         )
 
 
@@ -516,12 +526,19 @@ def load_scenario(path: str | Path) -> Scenario:
 
 
 def load(path: str | Path) -> Scenario:
-    """Load a scenario from a TOML file or an SSP 1.0 archive/``.ssd`` (by suffix)."""
+    """Load a scenario from a TOML file, an SSP 1.0 archive/``.ssd`` or one ``.fmu`` (by suffix).
+
+    A ``.fmu`` is run alone with its default experiment (:mod:`wmr_cosim.fmu_scenario`).
+    """
     path = Path(path)
     if path.suffix.lower() in (".ssp", ".ssd"):
         from .ssp import load_ssp  # ssp imports this module
 
         return load_ssp(path)
+    if path.suffix.lower() == ".fmu":
+        from .fmu_scenario import fmu_scenario  # it imports this module
+
+        return fmu_scenario(path)
     return load_scenario(path)
 
 
