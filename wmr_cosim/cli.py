@@ -33,10 +33,10 @@ FEATURE_COMMANDS = (
 
 
 def default_scenario() -> Path:
-    """``scenarios/paper_fig4.toml`` of the source checkout (the main job)."""
-    from .build import COMPONENTS_DIR
+    """``paper_fig4.toml`` of the shipped scenarios (the main job; see wmr_cosim.bundled)."""
+    from .bundled import default_scenario as shipped
 
-    return COMPONENTS_DIR.parent / "scenarios" / "paper_fig4.toml"
+    return shipped()
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
