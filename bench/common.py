@@ -65,10 +65,23 @@ def machine() -> dict[str, str]:
     }
 
 
+# Where a run writes its JSON: bench/_results/ (git-ignored) unless WMR_BENCH_RESULTS names
+# another folder. The tracked bench/results/*.json are the numbers quoted in
+# docs/performance.md; to replace them on purpose: WMR_BENCH_RESULTS=bench/results.
+RESULTS_ENV = "WMR_BENCH_RESULTS"
+DEFAULT_RESULTS = HERE / "_results"
+
+
+def results_dir() -> Path:
+    """The folder benchmark results are written to (see RESULTS_ENV)."""
+    value = os.environ.get(RESULTS_ENV)
+    return Path(value) if value else DEFAULT_RESULTS
+
+
 def write_json(name: str, data: dict) -> Path:
-    """Store a benchmark's results next to the scripts (bench/results/NAME.json)."""
-    out = HERE / "results"
-    out.mkdir(exist_ok=True)
+    """Store a benchmark's results as NAME.json in :func:`results_dir` (not the tracked ones)."""
+    out = results_dir()
+    out.mkdir(parents=True, exist_ok=True)
     path = out / f"{name}.json"
     path.write_text(json.dumps({"machine": machine(), **data}, indent=2) + "\n")
     return path
