@@ -42,6 +42,7 @@ import pytest
 
 from wmr_cosim import hostenv
 from wmr_cosim.cli import main as cli_main
+from wmr_cosim.importer_recipes import fmpy_parameter_set, write_host_config
 from wmr_cosim.results import Result
 from wmr_cosim.scenario import InstanceConfig, Scenario, load_scenario
 from wmr_cosim.sources import Constant
@@ -112,26 +113,6 @@ def max_diff(a: np.ndarray, b: np.ndarray) -> float:
 
 
 # --- fmpy.ssp.simulate_ssp ----------------------------------------------------------------------
-
-
-def fmpy_parameter_set(ssp: Path):
-    """The SSD's parameter bindings, read by fmpy, as the parameter set simulate_ssp applies.
-
-    simulate_ssp parses bindings but does not apply them; it applies a ``parameter_set`` with
-    names ``component.variable``.
-    """
-    from fmpy.ssp.ssd import Parameter, ParameterSet, find_components, read_ssd
-
-    ssd = read_ssd(str(ssp), validate=True)
-    parameters = ParameterSet(name="bindings")
-    for component in find_components(ssd.system):
-        for binding in component.parameterBindings:
-            for pset in binding.parameterValues:
-                for p in pset.parameters:
-                    parameters.parameters.append(
-                        Parameter(name=f"{component.name}.{p.name}", type=p.type, value=p.value)
-                    )
-    return parameters
 
 
 def run_fmpy(ssp: Path) -> np.ndarray:
@@ -290,57 +271,6 @@ def clean_environment() -> dict[str, str]:
     return {
         k: v for k, v in os.environ.items() if k not in ("LD_PRELOAD", "PYTHONHOME", "PYTHONPATH")
     }
-
-
-def write_host_config(scenario: Scenario, folder: Path) -> tuple[Path, list[str]]:
-    """The C host's configuration for a scenario (FMUs unzipped into ``folder``).
-
-    Returns the file and the recorded names: every Real output of every instance.
-    """
-    folder.mkdir(parents=True, exist_ok=True)
-    sim = scenario.cosimulation()
-    n_steps = round((sim.stop_time - sim.start_time) / sim.base_step)
-    every = round((sim.record_interval or sim.base_step) / sim.base_step)
-    lines = [
-        f"t0 {sim.start_time!r}",
-        f"step {sim.base_step!r}",
-        f"steps {n_steps}",
-        f"algorithm {sim.algorithm}",
-        f"record_every {every}",
-    ]
-    index = {spec.name: i for i, spec in enumerate(sim.instances)}
-    slots: dict[str, int] = {}
-    refs: dict[str, dict[str, object]] = {}
-    for i, spec in enumerate(sim.instances):
-        md = fmpy.read_model_description(str(spec.fmu))
-        unzipdir = Path(fmpy.extract(str(spec.fmu), unzipdir=str(folder / spec.name)))
-        resources = (unzipdir / "resources").as_uri()
-        lines.append(
-            f"instance {spec.name} {spec.step_multiple} {md.guid} "
-            f"{md.coSimulation.modelIdentifier} {unzipdir} {resources}"
-        )
-        refs[spec.name] = {v.name: v for v in md.modelVariables}
-        for name, value in spec.parameters.items():
-            v = refs[spec.name][name]
-            kind = {"Real": "R", "Integer": "I", "Boolean": "B"}[v.type]
-            lines.append(f"param {i} {kind} {v.valueReference} {float(value)!r}")
-        for v in md.modelVariables:
-            if v.causality == "output" and v.type == "Real":
-                slots[f"{spec.name}.{v.name}"] = len(slots) + 1
-                lines.append(f"read {i} {v.valueReference} {slots[f'{spec.name}.{v.name}']}")
-    for c in sim.connections:  # connections first, then sources, as the master orders them
-        inst, var = c.target.split(".", 1)
-        lines.append(f"feed {index[inst]} {refs[inst][var].valueReference} {slots[c.source]}")
-    for target, source in sim.sources.items():
-        assert isinstance(source, Constant), "the C host knows constant sources only"
-        inst, var = target.split(".", 1)
-        lines.append(f"const {index[inst]} {refs[inst][var].valueReference} {source.value!r}")
-    lines.append(f"slots {len(slots) + 1}")
-    lines.append("order " + " ".join(str(index[n]) for n in sim.execution_order()))
-    lines += [f"record {slot} {name}" for name, slot in slots.items()]
-    config = folder / "host.cfg"
-    config.write_text("\n".join(lines) + "\n")
-    return config, list(slots)
 
 
 def run_c_host(exe: Path, config: Path, env_lines: str, out: Path) -> Result:

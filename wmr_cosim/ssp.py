@@ -195,20 +195,64 @@ def _unit_of(mv: Any) -> str | None:
 
 
 def _connector_type(parent: etree._Element, mv: Any) -> None:
-    """The ssc type element of a connector (none for Enumeration/Binary: left to the FMU)."""
+    """The ssc type element of a connector.
+
+    An Enumeration names its type, defined in the SSD's ``ssd:Enumerations`` (libcosim refuses
+    a whole file with an Enumeration connector without a type element).
+    """
     if mv.type == "Real":
         attrib = {"unit": _unit_of(mv)} if _unit_of(mv) else {}
         etree.SubElement(parent, _q("ssc", "Real"), attrib)
     elif mv.type in ("Integer", "Boolean", "String"):
         etree.SubElement(parent, _q("ssc", mv.type))
+    elif mv.type == "Enumeration" and mv.declaredType is not None:
+        etree.SubElement(parent, _q("ssc", "Enumeration"), {"name": mv.declaredType.name})
 
 
-def _parameter_value(parent: etree._Element, mv: Any, value: Any, where: str) -> None:
+def _writes_connector(mv: Any, connected: bool, enumerations: str) -> bool:
+    """Whether a variable becomes a connector that importers understand.
+
+    String variables are left out unless connected (fmpy's simulate_ssp refuses String
+    connectors: "Unsupported type: String"), and so is an Enumeration without a declared type
+    (there is no type to name), or any Enumeration with ``enumerations="integers"`` (libcosim
+    0.0.6 aborts on every Enumeration connector); their values can still be bound by name.
+    """
+    if mv.type == "String":
+        return connected
+    if mv.type == "Enumeration":
+        return mv.declaredType is not None and (enumerations == "items" or connected)
+    return mv.type in ("Real", "Integer", "Boolean")
+
+
+def _enumeration_item(mv: Any, value: Any, where: str) -> str:
+    """The item name of Enumeration value ``value`` (an int or an item name)."""
+    items = {int(i.value): i.name for i in (mv.declaredType.items or [])}
+    if isinstance(value, str) and value in items.values():
+        return value
+    try:
+        return items[int(value)]
+    except (KeyError, TypeError, ValueError):
+        raise ScenarioError(
+            f"{value!r} is not an item of {mv.declaredType.name} "
+            f"({', '.join(f'{k}={n}' for k, n in sorted(items.items()))})",
+            field=where,
+        ) from None
+
+
+def _parameter_value(
+    parent: etree._Element, mv: Any, value: Any, where: str, enumerations: str = "items"
+) -> None:
     if mv.type == "Real":
         attrib = {"value": _float_text(value)}
         if _unit_of(mv):
             attrib["unit"] = _unit_of(mv)
         etree.SubElement(parent, _q("ssv", "Real"), attrib)
+    elif mv.type == "Enumeration" and mv.declaredType is not None and enumerations == "items":
+        etree.SubElement(
+            parent,
+            _q("ssv", "Enumeration"),
+            {"value": _enumeration_item(mv, value, where), "name": mv.declaredType.name},
+        )
     elif mv.type in ("Integer", "Enumeration"):
         etree.SubElement(parent, _q("ssv", "Integer"), {"value": str(int(value))})
     elif mv.type == "Boolean":
@@ -233,7 +277,13 @@ def _unit_element(parent: etree._Element, name: str, base: Any) -> None:
     etree.SubElement(unit, _q("ssc", "BaseUnit"), attrib)
 
 
-def _parameter_set(name: str, entries: list[tuple[Any, Any]], units: dict[str, Any], where: str):
+def _parameter_set(
+    name: str,
+    entries: list[tuple[Any, Any]],
+    units: dict[str, Any],
+    where: str,
+    enumerations: str = "items",
+):
     pset = etree.Element(
         _q("ssv", "ParameterSet"),
         {"version": "1.0", "name": name},
@@ -243,7 +293,7 @@ def _parameter_set(name: str, entries: list[tuple[Any, Any]], units: dict[str, A
     used_units = []
     for mv, value in entries:
         p = etree.SubElement(params, _q("ssv", "Parameter"), {"name": mv.name})
-        _parameter_value(p, mv, value, f"{where}.{mv.name}")
+        _parameter_value(p, mv, value, f"{where}.{mv.name}", enumerations)
         if mv.type == "Real" and _unit_of(mv) and _unit_of(mv) not in used_units:
             used_units.append(_unit_of(mv))
     if used_units:
@@ -286,6 +336,54 @@ def _resource_names(paths: Iterable[Path]) -> dict[Path, str]:
     return names
 
 
+def _bundle_files(
+    instances: Iterable[Any],
+    variables: Mapping[str, Mapping[str, Any]],
+    start_values: dict[str, dict[str, Any]],
+) -> tuple[dict[str, str], dict[str, Path]]:
+    """Move files named by String parameters into the archive: ``resources/files/NAME``.
+
+    A String parameter whose value is the absolute path of an existing file (what a scenario's
+    ``{ file = "..." }`` becomes) is exported as the relative reference
+    ``resources/files/NAME`` (relative to the SSP's root), the file itself is written there,
+    and ``start_values`` is changed accordingly. Returns ``"instance.variable"`` -> entry and
+    entry -> file. :func:`load_ssp` turns the reference back into the extracted file's path.
+    """
+    bundled: dict[str, str] = {}
+    by_file: dict[Path, str] = {}
+    taken: set[str] = set()
+    for spec in instances:
+        for name, value in list(start_values[spec.name].items()):
+            mv = variables[spec.name].get(name)
+            if mv is None or mv.type != "String" or not isinstance(value, str):
+                continue
+            path = Path(value)
+            if not path.is_absolute() or not path.is_file():
+                continue
+            key = path.resolve()
+            if key not in by_file:
+                stem = re.sub(r"[^A-Za-z0-9_.-]", "_", path.name) or "file"
+                candidate, k = stem, 2
+                while candidate.lower() in taken:
+                    candidate, k = f"{k}_{stem}", k + 1
+                taken.add(candidate.lower())
+                by_file[key] = f"resources/files/{candidate}"
+            start_values[spec.name][name] = by_file[key]
+            bundled[f"{spec.name}.{name}"] = by_file[key]
+    return bundled, {entry: path for path, entry in by_file.items()}
+
+
+def _adaptive_table(settings: Any) -> dict[str, Any]:
+    """``[scenario.adaptive]`` as a table (fields left at None omitted), for the annotation."""
+    table: dict[str, Any] = {}
+    for f in fields(settings):
+        value = getattr(settings, f.name)
+        if value is None or (f.name == "nominal" and not value):
+            continue
+        table[f.name] = dict(value) if f.name == "nominal" else value
+    return table
+
+
 def export_ssp(
     scenario: Scenario,
     path: str | Path,
@@ -293,6 +391,7 @@ def export_ssp(
     parameter_files: bool = False,
     fmu_dir: Path | None = None,
     rebuild: bool = True,
+    enumerations: str = "items",
 ) -> Path:
     """Write ``scenario`` as an SSP 1.0 archive at ``path`` and return the path.
 
@@ -300,6 +399,18 @@ def export_ssp(
     only a runnable system is exported. ``parameter_files=True`` writes each instance's
     parameter values to ``resources/INSTANCE.ssv`` instead of inline parameter sets.
     Variables renamed through a ``ports`` table are written with the FMU's own names.
+
+    Enumerations: with ``enumerations="items"`` (default, what SSP intends) Enumeration
+    connectors name their type, defined in ``ssd:Enumerations``, and parameter values are
+    ``ssv:Enumeration`` item names. libcosim 0.0.6 aborts the process on both ("Don't know how
+    to handle Enumeration type!", measured): ``enumerations="integers"`` leaves Enumeration
+    connectors out (unless connected) and writes values as ``ssv:Integer``, which libcosim,
+    fmpy and our importer all read (libcosim then runs the system but leaves Enumeration
+    variables at their start values: it cannot set them).
+
+    Files: a String parameter that names an existing file (``{ file = ... }`` in a scenario)
+    is bundled as ``resources/files/NAME`` and referenced by that path, relative to the
+    SSP's root (:func:`load_ssp` resolves it).
     """
     import fmpy
 
@@ -318,6 +429,7 @@ def export_ssp(
             units.setdefault(unit.name, unit.baseUnit)
 
     connected_inputs = {c.target for c in sim.connections}
+    connected_outputs = {c.source for c in sim.connections}
     start_values: dict[str, dict[str, Any]] = {
         spec.name: dict(spec.parameters) for spec in sim.instances
     }
@@ -362,7 +474,13 @@ def export_ssp(
     elements = etree.SubElement(system, _q("ssd", "Elements"))
     used_units: set[str] = set()
     extra_files: dict[str, bytes] = {}
-    for spec in sim.instances:
+    if enumerations not in ("items", "integers"):
+        raise ScenarioError(
+            f"expected 'items' or 'integers', got {enumerations!r}", field="enumerations"
+        )
+    enumerations_used: dict[str, Any] = {}  # declared type name -> fmpy SimpleType
+    bundled, bundled_files = _bundle_files(sim.instances, variables, start_values)
+    for k, spec in enumerate(sim.instances):
         md = mds[spec.name]
         comp = etree.SubElement(
             elements,
@@ -379,7 +497,11 @@ def export_ssp(
             kind = mv.causality
             if kind not in ("input", "output", "parameter", "calculatedParameter"):
                 continue
-            if kind == "input" and f"{spec.name}.{mv.name}" not in connected_inputs:
+            name = f"{spec.name}.{mv.name}"
+            if kind == "input" and name not in connected_inputs:
+                continue
+            connected = name in connected_inputs or name in connected_outputs
+            if not _writes_connector(mv, connected, enumerations):
                 continue
             conn = etree.SubElement(
                 connectors, _q("ssd", "Connector"), {"name": mv.name, "kind": kind}
@@ -387,12 +509,25 @@ def export_ssp(
             _connector_type(conn, mv)
             if mv.type == "Real" and _unit_of(mv):
                 used_units.add(_unit_of(mv))
+            if mv.type == "Enumeration" and mv.declaredType is not None:
+                enumerations_used.setdefault(mv.declaredType.name, mv.declaredType)
+        # where an SSP editor draws it: a row of boxes (SSP 1.0 ElementGeometry)
+        etree.SubElement(
+            comp,
+            _q("ssd", "ElementGeometry"),
+            {"x1": _float_text(30.0 * k), "y1": "0.0", "x2": _float_text(30.0 * k + 20.0),
+             "y2": "20.0"},
+        )  # fmt: skip
         entries = [
             (variables[spec.name][name], value) for name, value in start_values[spec.name].items()
         ]
         if entries:
             where = f"instances.{spec.name}.parameters"
-            pset = _parameter_set(spec.name, entries, units, where)
+            pset = _parameter_set(spec.name, entries, units, where, enumerations)
+            if enumerations == "items":  # ssv:Enumeration values name a type defined here
+                for mv, _value in entries:
+                    if mv.type == "Enumeration" and mv.declaredType is not None:
+                        enumerations_used.setdefault(mv.declaredType.name, mv.declaredType)
             bindings = etree.SubElement(comp, _q("ssd", "ParameterBindings"))
             if parameter_files:
                 name = f"resources/{spec.name}.ssv"
@@ -432,6 +567,14 @@ def export_ssp(
                     "endConnector": dst_var,
                 },
             )
+    if enumerations_used:
+        enum_defs = etree.SubElement(root, _q("ssd", "Enumerations"))
+        for type_name in sorted(enumerations_used):
+            enum = etree.SubElement(enum_defs, _q("ssc", "Enumeration"), {"name": type_name})
+            for item in enumerations_used[type_name].items:
+                etree.SubElement(
+                    enum, _q("ssc", "Item"), {"name": item.name, "value": str(int(item.value))}
+                )
     if used_units:
         unit_defs = etree.SubElement(root, _q("ssd", "Units"))
         for u in sorted(used_units):
@@ -482,6 +625,11 @@ def export_ssp(
     for target, table in sources_annotation:
         src = etree.SubElement(wmr, f"{{{WMR_NS}}}Source", {"target": target})
         src.text = json.dumps(table)
+    if scenario.adaptive is not None:
+        adaptive = etree.SubElement(wmr, f"{{{WMR_NS}}}Adaptive")
+        adaptive.text = json.dumps(_adaptive_table(scenario.adaptive))
+    for target, entry in bundled.items():
+        etree.SubElement(wmr, f"{{{WMR_NS}}}File", {"parameter": target, "source": entry})
 
     errors = schema_errors(root)
     for name, data in extra_files.items():
@@ -499,6 +647,8 @@ def export_ssp(
             )
             for fmu, name in resources.items():
                 zf.write(fmu, name)
+            for name, source_file in sorted(bundled_files.items()):
+                zf.write(source_file, name)
             for name, data in extra_files.items():
                 zf.writestr(name, data)
         os.replace(partial, path)
@@ -1316,6 +1466,23 @@ class _Loader:
                 sources[s.get("target")] = table
             if sources:
                 data["sources"] = sources
+            adaptive = wmr.find(f"{{{WMR_NS}}}Adaptive")
+            if adaptive is not None:
+                try:
+                    head["adaptive"] = json.loads(adaptive.text or "")
+                except ValueError as err:
+                    raise self.error(
+                        f"not a JSON table: {err}", "wmr-cosim annotation, Adaptive"
+                    ) from None
+            for f in wmr.findall(f"{{{WMR_NS}}}File"):
+                inst, _, var = (f.get("parameter") or "").partition(".")
+                entry = f.get("source") or ""
+                where = f"wmr-cosim annotation, file for {f.get('parameter')}"
+                if inst not in instances or not var:
+                    raise self.error("no such instance parameter", where)
+                if not entry.startswith("resources/") or not self.package.exists(entry):
+                    raise self.error(f"{entry!r} is not a file in the archive", where)
+                instances[inst]["parameters"][var] = str(self.package.extract(entry, self.dest))
         return parse_scenario(data, self.path)
 
 
@@ -1362,7 +1529,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
     out = Path(args.output or f"{scenario.name}.ssp")
     if out.suffix.lower() != ".ssp":
         raise WmrCosimError(f"{out}: the output file must end in .ssp")
-    export_ssp(scenario, out, parameter_files=args.ssv)
+    export_ssp(scenario, out, parameter_files=args.ssv, enumerations=args.enumerations)
     print(
         f"{out}: SSP 1.0 with {len(scenario.instances)} components "
         f"({', '.join(f'{i.name}: {Path(i.fmu).name}' for i in scenario.instances.values())}), "
@@ -1387,6 +1554,14 @@ def add_subcommand(subparsers: Any) -> None:
         "--ssv",
         action="store_true",
         help="parameter values in resources/INSTANCE.ssv files instead of inline",
+    )
+    p.add_argument(
+        "--enumerations",
+        choices=("items", "integers"),
+        default="items",
+        help="Enumeration values as ssv:Enumeration item names with typed connectors "
+        "(default), or as ssv:Integer without Enumeration connectors (for libcosim 0.0.6, "
+        "which aborts on Enumerations)",
     )
     p.add_argument(
         "--set",
