@@ -357,11 +357,17 @@ def test_host_env_cli_formats(capsys):
     ]
     assert cli_main(["host-env", "--system", "Windows"]) == 0
     out = capsys.readouterr().out
-    assert f'set "PATH={sys.base_prefix};%PATH%"' in out
-    assert "LD_PRELOAD" not in out
+    # this machine's paths mean nothing on Windows: Windows syntax and layout, a placeholder
+    prefix = f"C:\\Python{sys.version_info.major}{sys.version_info.minor}"
+    assert f'set "PATH={prefix};%PATH%"' in out
+    assert f'set "PYTHONPATH={prefix}\\Lib\\site-packages"' in out
+    settings = [line for line in out.splitlines() if line.startswith("set ")]
+    assert "LD_PRELOAD" not in out and sys.base_prefix not in out
+    assert all("/" not in line for line in settings)  # no path of this (Linux) machine
     assert cli_main(["host-env", "--system", "Windows", "--shell", "powershell"]) == 0
     assert "$env:PATH = " in capsys.readouterr().out
     assert cli_main(["host-env", "--json"]) == 0
     assert '"LD_PRELOAD"' in capsys.readouterr().out
-    assert cli_main(["host-env", "--system", "Darwin"]) == 1
-    assert "no macOS binary" in capsys.readouterr().out
+    assert cli_main(["host-env", "--system", "Darwin"]) == 2
+    said = capsys.readouterr()
+    assert said.out == "" and "no macOS binary" in said.err  # plainly, and no settings

@@ -1,8 +1,9 @@
 """What a non-Python host needs to load this environment's pythonfmu FMUs (``wmr-cosim host-env``).
 
-A pythonfmu FMU's shared library embeds CPython but does not link it, and it finds neither
-the standard library nor NumPy on its own. A host that is not itself this Python (a C
-program, Simulink, Dymola, OpenModelica, libcosim's command-line tools) therefore needs:
+A pythonfmu FMU's shared library loads the host's CPython (it contains no interpreter and does
+not link libpython), and it finds neither the standard library nor NumPy on its own. A host
+that is not itself this Python (a C program, Simulink, Dymola, OpenModelica, libcosim's
+command-line tools) therefore needs:
 
 Linux
     ``LD_PRELOAD`` = this Python's ``libpython3.X.so.1.0`` (else ``undefined symbol:
@@ -14,6 +15,15 @@ Windows
     #110), plus ``PYTHONHOME`` and ``PYTHONPATH`` as on Linux.
 macOS
     nothing works: pythonfmu 0.7 ships no macOS binary.
+
+For another platform than this one (``--system Windows`` on Linux) the paths of this Python
+mean nothing there: the lines use that platform's syntax and layout around a placeholder for
+its Python installation, which the user replaces. ``--check`` (:mod:`wmr_cosim.host_check`)
+tests this machine instead of printing settings.
+
+The settings are for the host's process only: run the host in a subshell or with ``env``
+(``(eval "$(wmr-cosim host-env)" && exec ./my_host)``); an ``eval`` in the user's own shell
+would leave libpython preloaded into every later program of that shell.
 
 :func:`host_environment` computes the settings, :func:`format_environment` prints them as
 shell lines (POSIX ``sh``, Windows ``cmd`` or ``powershell``) or JSON. The C host test runs
@@ -116,6 +126,24 @@ def host_environment(system: str | None = None) -> HostEnvironment:
     if sys.base_exec_prefix != sys.base_prefix:
         home = f"{sys.base_prefix}{os.pathsep}{sys.base_exec_prefix}"
     pythonpath = (";" if system == "Windows" else os.pathsep).join(_site_packages())
+    if system == "Windows" and platform.system() != "Windows":
+        # this Python's paths mean nothing on Windows: that platform's layout around a
+        # placeholder for the Windows Python the host will use
+        prefix = f"C:\\Python{version.replace('.', '')}"
+        env.python = f"a Windows Python {version} installed in {prefix} (replace with yours)"
+        env.variables.append(("PATH", prefix, "prepend"))
+        env.variables.append(("PYTHONHOME", prefix, "set"))
+        env.variables.append(("PYTHONPATH", f"{prefix}\\Lib\\site-packages", "set"))
+        env.notes.append(
+            f"the FMU's DLL loads python3.dll / python{version.replace('.', '')}.dll from PATH; "
+            "it also needs the Microsoft Visual C++ 2015-2022 runtime (MSVCP140.dll, "
+            "VCRUNTIME140_1.dll)"
+        )
+        env.notes.append(
+            f"{prefix} is a placeholder: use the folder of the Windows Python (with NumPy) "
+            "that the host should load"
+        )
+        return env
     if system == "Windows":
         env.variables.append(("PATH", sys.base_prefix, "prepend"))
         env.notes.append(
@@ -127,6 +155,7 @@ def host_environment(system: str | None = None) -> HostEnvironment:
             "pythonfmu 0.7 FMUs contain no macOS binary (binaries/darwin64): no host on macOS "
             "can load them; run them on Linux or Windows"
         )
+        return env  # no settings: none would help
     else:
         lib = _libpython()
         if lib is None:
@@ -192,13 +221,25 @@ def format_environment(env: HostEnvironment, shell: str = "sh") -> str:
 
 
 def _cmd_host_env(args: argparse.Namespace) -> int:
+    if args.check:
+        from .host_check import check_host, format_findings
+
+        findings = check_host(args.fmus or None)
+        print(format_findings(findings))
+        bad = [f for f in findings if not f.ok]
+        if bad:
+            print(f"wmr-cosim host-env: {len(bad)} problem(s) on this machine", file=sys.stderr)
+            return 2
+        return 0
     system = args.system or platform.system()
     env = host_environment(system)
+    if not env.ok:
+        # say it plainly; settings would suggest that something could work
+        for note in env.notes:
+            print(f"wmr-cosim host-env: {note}", file=sys.stderr)
+        return 2  # a user error: the platform asked for cannot run these FMUs
     shell = args.shell or ("cmd" if system == "Windows" else "sh")
     print(format_environment(env, "json" if args.json else shell))
-    if not env.ok:
-        print("wmr-cosim host-env: no settings make these FMUs work there", file=sys.stderr)
-        return 2  # a user error: the platform asked for cannot run these FMUs
     return 0
 
 
@@ -209,14 +250,27 @@ def add_subcommand(subparsers: Any) -> None:
         help="print the environment a non-Python host (C, Simulink, Dymola) needs for the FMUs",
         description="Print, for the running Python environment, the environment variables a "
         "non-Python FMU host needs to load pythonfmu FMUs (LD_PRELOAD, PYTHONHOME, PYTHONPATH "
-        "on Linux; the PATH entry on Windows), as lines for a shell. Example: "
-        'eval "$(wmr-cosim host-env)" && ./my_host',
+        "on Linux; the PATH entry on Windows), as lines for a shell; with --check, test this "
+        "machine against what the FMUs need. Use the lines for the host only, in a subshell: "
+        '(eval "$(wmr-cosim host-env)" && exec ./my_host)',
     )
     p.add_argument("--shell", choices=SHELLS[:3], help="syntax (default: sh, cmd on Windows)")
     p.add_argument("--json", action="store_true", help="print JSON instead of shell lines")
     p.add_argument(
         "--system",
         choices=("Linux", "Windows", "Darwin"),
-        help="describe another platform's needs for this Python (default: this platform)",
+        help="describe another platform's needs (default: this platform)",
+    )
+    p.add_argument(
+        "--check",
+        action="store_true",
+        help="check this machine: Python version and shared library, NumPy, the glibc and "
+        "libstdc++ symbol versions the FMU binaries need",
+    )
+    p.add_argument(
+        "fmus",
+        nargs="*",
+        type=Path,
+        help="with --check: FMUs whose binaries to check (default: the project's)",
     )
     p.set_defaults(func=_cmd_host_env)
