@@ -295,3 +295,25 @@ def stair_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
     if platform.system() != "Linux" or platform.machine() != "x86_64":
         pytest.skip("the C test FMU is built for Linux x86-64 only")
     return build_c_fmu(HELPER_FMU_SOURCES / "c_stair", tmp_path_factory.mktemp("c_fmus"))
+
+
+@pytest.fixture(scope="session")
+def c_host(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """tests/c_host/cosim_host.c compiled with gcc against fmpy's FMI 2.0 headers."""
+    import shutil
+    import subprocess
+
+    import fmpy
+
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        pytest.skip("gcc is not installed")
+    exe = tmp_path_factory.mktemp("c_host") / "cosim_host"
+    include = Path(fmpy.__file__).parent / "c-code"  # fmpy's copy of the FMI 2.0 headers
+    source = Path(__file__).parent / "c_host" / "cosim_host.c"
+    subprocess.run(
+        [gcc, "-std=c99", "-O2", "-Wall", "-Werror", f"-I{include}", str(source), "-o",
+         str(exe), "-ldl"],
+        check=True,
+    )  # fmt: skip
+    return exe

@@ -30,7 +30,6 @@ the C host (tests/c_host/cosim_host.c, our master's calls in our master's order)
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
 import sys
 from dataclasses import replace
@@ -50,7 +49,6 @@ from wmr_cosim.ssp import export_ssp, load_ssp
 
 REPO = Path(__file__).resolve().parent.parent
 FIG4 = REPO / "scenarios" / "paper_fig4.toml"
-C_SOURCE = Path(__file__).parent / "c_host" / "cosim_host.c"
 STOP = 3.0  # s
 H = 1e-3  # s
 STATES = ["plant.x", "plant.y", "plant.theta", "plant.alpha", "plant.v"]
@@ -240,21 +238,6 @@ def test_libcosim_runs_the_path_controller_at_its_own_step(exports):
 
 
 # --- a C host ---------------------------------------------------------------------------------
-
-
-@pytest.fixture(scope="module")
-def c_host(tmp_path_factory) -> Path:
-    gcc = shutil.which("gcc")
-    if gcc is None:
-        pytest.skip("gcc is not installed")
-    exe = tmp_path_factory.mktemp("c_host") / "cosim_host"
-    include = Path(fmpy.__file__).parent / "c-code"  # fmpy's copy of the FMI 2.0 headers
-    subprocess.run(
-        [gcc, "-std=c99", "-O2", "-Wall", "-Werror", f"-I{include}", str(C_SOURCE), "-o",
-         str(exe), "-ldl"],
-        check=True,
-    )  # fmt: skip
-    return exe
 
 
 @pytest.fixture(scope="module")
