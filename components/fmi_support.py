@@ -45,6 +45,12 @@ class Port:
     ``depends_on`` (outputs only): the inputs with direct feedthrough to this output within a
     communication point; ``()`` means none. ``string``: a String variable (parameters only,
     e.g. a file name; ``start`` is then a str and the finiteness checks skip it).
+
+    What importers show (written into the model description by the build): ``display_unit``
+    (``""``: the unit's default, ``deg`` for ``rad`` and ``deg/s`` for ``rad/s``; ``rpm`` for
+    shaft speeds), ``nominal`` (the magnitude of the variable, which error controls such as
+    the adaptive step scale by; None: not stated), ``tunable`` (a parameter the slave reads
+    at every step, so that it may change between steps; False: fixed after initialization).
     """
 
     name: str
@@ -57,6 +63,9 @@ class Port:
     integer: bool = False
     depends_on: tuple[str, ...] = ()
     string: bool = False
+    display_unit: str = ""
+    nominal: float | None = None
+    tunable: bool = False
 
 
 # value-reference lists memoized per instance by get_real/set_real

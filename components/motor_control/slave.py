@@ -12,9 +12,17 @@ PORTS: tuple[Port, ...] = (
     Port("alpha_ref", "input", "rad", "steering angle command (from the path controller)"),
     Port("v_ref", "input", "m/s", "speed command for the guide point R"),
     Port("alpha", "input", "rad", "measured steering angle"),
-    Port("omega_steer", "input", "rad/s", "measured steering motor shaft speed"),
-    Port("omega_drive", "input", "rad/s", "measured drive motor shaft speed"),
-    Port("omega_steer_ref", "input", "rad/s", "steering motor speed command (steer_mode = 1)"),
+    Port(
+        "omega_steer", "input", "rad/s", "measured steering motor shaft speed", display_unit="rpm"
+    ),
+    Port("omega_drive", "input", "rad/s", "measured drive motor shaft speed", display_unit="rpm"),
+    Port(
+        "omega_steer_ref",
+        "input",
+        "rad/s",
+        "steering motor speed command (steer_mode = 1)",
+        display_unit="rpm",
+    ),
     Port(
         "u_drive",
         "output",
@@ -30,8 +38,20 @@ PORTS: tuple[Port, ...] = (
         "steering motor voltage, eq. (7) (+ eq. (10) in steer_mode 0), clipped",
         depends_on=("omega_steer",),
     ),
-    Port("omega_steer_model", "output", "rad/s", "reference model Omega* of eq. (8), steering"),
-    Port("omega_drive_model", "output", "rad/s", "reference model Omega* of eq. (8), drive"),
+    Port(
+        "omega_steer_model",
+        "output",
+        "rad/s",
+        "reference model Omega* of eq. (8), steering",
+        display_unit="rpm",
+    ),
+    Port(
+        "omega_drive_model",
+        "output",
+        "rad/s",
+        "reference model Omega* of eq. (8), drive",
+        display_unit="rpm",
+    ),
     Port("alpha_model", "output", "rad", "reference model alpha* of eq. (9)"),
     Port(
         "omega_steer_target",
@@ -39,6 +59,7 @@ PORTS: tuple[Port, ...] = (
         "rad/s",
         "steering motor speed reference Omega_ref in use (eq. (10) or omega_steer_ref)",
         depends_on=("alpha_ref", "alpha", "omega_steer_ref"),
+        display_unit="rpm",
     ),
     Port(
         "omega_drive_target",
@@ -46,6 +67,7 @@ PORTS: tuple[Port, ...] = (
         "rad/s",
         "drive motor speed reference n_d v_ref / (r cos(alpha))",
         depends_on=("v_ref", "alpha"),
+        display_unit="rpm",
     ),
     Port("ka", "parameter", "V.s/rad", "acceleration-loop gain ka of eq. (7)", 300.0, min=0.0),
     Port("kv", "parameter", "1/s", "velocity-loop gain kv of eqs. (7)-(8)", 30.0, min=0.0),

@@ -2,11 +2,15 @@
 
 pythonfmu cannot write units, min/max, output dependencies or initial unknowns; the build
 completes its ``modelDescription.xml`` from the same ``Port`` table the slave registers its
-variables from, so the two cannot drift.
+variables from, so the two cannot drift. It also writes what importers show: display units
+(``deg`` for angles, ``deg/s`` or ``rpm`` for angular speeds), ``nominal`` values, ``tunable``
+parameters, start values in their shortest exact form (pythonfmu writes ``%.16g``, so
+``0.07`` becomes ``0.07000000000000001``), and the wmr-cosim version in ``generationTool``.
 """
 
 from __future__ import annotations
 
+import math
 from xml.dom.minidom import parseString
 from xml.etree import ElementTree as ET
 
@@ -38,10 +42,41 @@ UNITS: dict[str, dict[str, int]] = {
     "1/s3": {"s": -3},
 }
 
+# display units of a unit: name -> factor (display value = factor * value, FMI 2.0 2.2.2)
+DISPLAY_UNITS: dict[str, dict[str, float]] = {
+    "rad": {"deg": 180.0 / math.pi},
+    "rad/s": {"deg/s": 180.0 / math.pi, "rpm": 60.0 / (2.0 * math.pi)},
+}
+# the display unit of a variable whose Port does not name one
+DEFAULT_DISPLAY_UNIT = {"rad": "deg", "rad/s": "deg/s"}
 
-def finish_model_description(xml: bytes, ports) -> bytes:
-    """Add units, min/max, output dependencies and initial unknowns to pythonfmu's XML."""
+
+def _start_text(pythonfmu_text: str, port_start) -> str:
+    """The start value in its shortest form that reads back to the same float64.
+
+    The Port's own start is the value the slave uses; pythonfmu's text is ``%.16g`` of it.
+    """
+    if isinstance(port_start, int | float) and not isinstance(port_start, bool):
+        value = float(port_start)
+        if math.isclose(float(pythonfmu_text), value, rel_tol=1e-15, abs_tol=1e-300):
+            return repr(value)
+    return repr(float(pythonfmu_text))
+
+
+def finish_model_description(xml: bytes, ports, tool: str | None = None) -> bytes:
+    """Add units, min/max, output dependencies and initial unknowns to pythonfmu's XML.
+
+    Args:
+        xml: pythonfmu's modelDescription.xml.
+        ports: the component's ``Port`` table.
+        tool: ``generationTool`` to write (None: ``wmr-cosim VERSION (PythonFMU ...)``).
+    """
     root = ET.fromstring(xml)
+    if tool is None:
+        from wmr_cosim import __version__
+
+        tool = f"wmr-cosim {__version__} ({root.get('generationTool') or 'pythonfmu'})"
+    root.set("generationTool", tool)
     by_name = {p.name: p for p in ports}
     variables = root.find("ModelVariables")
     index = {}  # name -> 1-based index in ModelVariables
@@ -62,6 +97,17 @@ def finish_model_description(xml: bytes, ports) -> bytes:
         if typed.tag == "Real" and port.unit:
             typed.set("unit", port.unit)
             used_units.add(port.unit)
+            display = getattr(port, "display_unit", "") or DEFAULT_DISPLAY_UNIT.get(port.unit)
+            if display:
+                if display not in DISPLAY_UNITS.get(port.unit, {}):
+                    raise ValueError(f"{name}: no display unit {display!r} for {port.unit!r}")
+                typed.set("displayUnit", display)
+        if typed.tag == "Real" and getattr(port, "nominal", None) is not None:
+            typed.set("nominal", repr(float(port.nominal)))
+        if typed.tag == "Real" and typed.get("start") is not None:
+            typed.set("start", _start_text(typed.get("start"), port.start))
+        if getattr(port, "tunable", False) and port.causality == "parameter":
+            sv.set("variability", "tunable")
         for bound in ("min", "max"):
             value = getattr(port, bound)
             if value is not None:
@@ -72,6 +118,8 @@ def finish_model_description(xml: bytes, ports) -> bytes:
     for unit in sorted(used_units):
         u = ET.SubElement(unit_defs, "Unit", {"name": unit})
         ET.SubElement(u, "BaseUnit", {k: str(v) for k, v in UNITS[unit].items()})
+        for display, factor in DISPLAY_UNITS.get(unit, {}).items():
+            ET.SubElement(u, "DisplayUnit", {"name": display, "factor": repr(factor)})
     cosim_at = list(root).index(root.find("CoSimulation"))
     root.insert(cosim_at + 1, unit_defs)
 
