@@ -27,13 +27,29 @@ SCRIPT = HERE / "my_path_controller.py"
 
 
 def build_my_fmu(dest: Path) -> Path:
-    """``pythonfmu build`` in a child process (the builder imports the script)."""
+    """``pythonfmu build`` in a child process (the builder imports the script), then
+    ``wmr-cosim finish-fmu``: units, direct feedthrough and initial unknowns, which pythonfmu
+    does not write (without them ``fmpy validate`` rejects the FMU)."""
     subprocess.run(
         [sys.executable, "-m", "pythonfmu", "build", "-f", str(SCRIPT), "-d", str(dest)],
         check=True,
         capture_output=True,
     )
-    return dest / "MyPathController.fmu"
+    fmu = dest / "MyPathController.fmu"
+    units = {"x": "m", "y": "m", "theta": "rad", "v": "m/s", "lookahead": "m",
+             "k_heading": "1", "v_cruise": "m/s", "alpha_max": "rad", "line_x": "m",
+             "line_y": "m", "line_heading": "rad", "alpha_ref": "rad", "v_ref": "m/s",
+             "e_y": "m"}  # fmt: skip
+    # alpha_ref and e_y are computed from the inputs at the same point; v_ref from none
+    depends = {"alpha_ref": "x,y,theta", "e_y": "x,y", "v_ref": ""}
+    subprocess.run(
+        [sys.executable, "-m", "wmr_cosim", "finish-fmu", str(fmu)]
+        + [f"--unit={name}={unit}" for name, unit in units.items()]
+        + [f"--depends={name}={inputs}" for name, inputs in depends.items()],
+        check=True,
+        capture_output=True,
+    )
+    return fmu
 
 
 def settling_time(t: np.ndarray, e_y: np.ndarray, band: float) -> float:

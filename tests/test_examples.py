@@ -135,6 +135,9 @@ def test_swap_path_controller(tmp_path):
     out = tmp_path / "out"
     stdout = run_example("swap_path_controller.py", out)
     assert (out / "MyPathController.fmu").is_file()
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(out / "MyPathController.fmu")) == []  # finish-fmu made it valid
     assert "rejected as expected" in stdout and "has no variable 'k'" in stdout
     assert (out / "swap.png").stat().st_size > 10_000
     res = Result.from_csv(out / "my_controller.csv")

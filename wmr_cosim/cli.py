@@ -29,6 +29,7 @@ FEATURE_COMMANDS = (
     "wmr_cosim.hostenv",
     "wmr_cosim.compare",
     "wmr_cosim.sweep",
+    "wmr_cosim.fmu_finish",
 )
 
 
