@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from wmr_cosim import __version__
-from wmr_cosim.results import Result
+from wmr_cosim.engine.results import Result
 
 ROOT = Path(__file__).resolve().parent.parent
 FIG3 = ROOT / "scenarios" / "paper_fig3.toml"
@@ -170,14 +170,14 @@ def test_real_time_paces_the_run_against_the_wall_clock(stair_fmu, tmp_path):
 def test_real_time_warns_once_when_the_run_falls_behind(bad_fmus, caplog):
     import logging
 
-    from wmr_cosim.master import CoSimulation, InstanceSpec
+    from wmr_cosim.engine.master import CoSimulation, InstanceSpec
 
     # each step sleeps 0.05 s of wall time but covers 0.1 s at 10 x real time (0.01 s)
     slow = InstanceSpec(
         "slow", bad_fmus["bad_crash"], parameters={"crash_time": 99.0, "step_sleep": 0.05}
     )
     sim = CoSimulation([slow], [], stop_time=0.5, base_step=0.1, real_time=10.0)
-    with caplog.at_level(logging.WARNING, logger="wmr_cosim.master"):
+    with caplog.at_level(logging.WARNING, logger="wmr_cosim"):
         sim.run()
     behind = [r.getMessage() for r in caplog.records if "fell behind" in r.getMessage()]
     assert len(behind) == 1 and "10 x real time" in behind[0]

@@ -10,9 +10,9 @@ import fmpy
 import pytest
 from fmpy.validation import validate_fmu
 
+from wmr_cosim.build.fmu_finish import finish_fmu
 from wmr_cosim.cli import main as cli_main
 from wmr_cosim.errors import ScenarioError
-from wmr_cosim.fmu_finish import finish_fmu
 
 SCRIPT = Path(__file__).resolve().parent.parent / "examples" / "my_path_controller.py"
 

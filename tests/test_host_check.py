@@ -17,13 +17,13 @@ from pathlib import Path
 
 import pytest
 
-from wmr_cosim.cli import main as cli_main
-from wmr_cosim.host_check import (
+from wmr_cosim.build.host_check import (
     check_host,
     elf_defined_versions,
     elf_needed_versions,
     format_findings,
 )
+from wmr_cosim.cli import main as cli_main
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="ELF binaries: Linux only")
 
@@ -54,7 +54,7 @@ def test_needed_versions_agree_with_objdump(plant_binary):
 
 
 def test_defined_versions_include_the_running_glibc():
-    from wmr_cosim.host_check import _find_library
+    from wmr_cosim.build.host_check import _find_library
 
     glibc = os.confstr("CS_GNU_LIBC_VERSION")  # "glibc 2.36", from the C library itself
     libc = _find_library("c")

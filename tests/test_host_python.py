@@ -17,8 +17,8 @@ from pathlib import Path
 import pytest
 
 from wmr_cosim.build.python_fmi2 import _host_python_check
-from wmr_cosim.importer_recipes import write_host_config
 from wmr_cosim.scenario import InstanceConfig, Scenario
+from wmr_cosim.scenario.importer_recipes import write_host_config
 
 NEED = "the FMU TricyclePlant needs Python >= 3.10 with numpy; found Python "
 

@@ -18,7 +18,7 @@ import pytest
 from lxml import etree
 
 from wmr_cosim.scenario import InstanceConfig, Scenario, load_scenario
-from wmr_cosim.ssp import NS, SSD_NAME, export_ssp, load_ssp
+from wmr_cosim.scenario.ssp import NS, SSD_NAME, export_ssp, load_ssp
 
 ROOT = Path(__file__).resolve().parent.parent
 STOP, H = 1.0, 0.1  # s
@@ -99,7 +99,7 @@ def test_our_master_reads_the_export_back_with_the_enumeration_applied(exported)
 def test_fmpy_simulate_ssp_runs_the_export(exported):
     from fmpy.ssp.simulation import simulate_ssp
 
-    from wmr_cosim.importer_recipes import fmpy_parameter_set
+    from wmr_cosim.scenario.importer_recipes import fmpy_parameter_set
 
     parameters = fmpy_parameter_set(exported)
     values = {p.name: p.value for p in parameters.parameters}
@@ -170,7 +170,7 @@ def test_referenced_files_travel_in_the_archive(tmp_path):
 
 
 def test_adaptive_settings_are_carried(tmp_path):
-    from wmr_cosim.adaptive import parse_adaptive
+    from wmr_cosim.scenario import parse_adaptive
 
     settings = parse_adaptive({"tolerance": 1e-3, "estimator": "difference",
                                "nominal": {"plant.v": 0.2}})  # fmt: skip

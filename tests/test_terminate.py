@@ -13,9 +13,9 @@ import fmpy
 import numpy as np
 import pytest
 
+from wmr_cosim.engine.master import CoSimulation, InstanceSpec
+from wmr_cosim.engine.results import Result
 from wmr_cosim.errors import FMUError
-from wmr_cosim.master import CoSimulation, InstanceSpec
-from wmr_cosim.results import Result
 
 H = 0.1  # s
 

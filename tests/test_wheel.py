@@ -101,7 +101,7 @@ def test_installed_package_runs_the_default_scenario_with_fmus_in_the_cache(inst
         installed,
         "python",
         "-c",
-        "from wmr_cosim.bundled import scenarios_dir; d = scenarios_dir(); "
+        "from wmr_cosim.scenario.bundled import scenarios_dir; d = scenarios_dir(); "
         "print((d / 'sweeps' / 'robustness.toml').is_file(), "
         "(d / 'waypoints_course.csv').is_file())",
     )

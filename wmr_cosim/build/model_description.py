@@ -73,7 +73,7 @@ def finish_model_description(xml: bytes, ports, tool: str | None = None) -> byte
     """
     root = ET.fromstring(xml)
     if tool is None:
-        from wmr_cosim import __version__
+        from wmr_cosim.version import __version__
 
         tool = f"wmr-cosim {__version__} ({root.get('generationTool') or 'pythonfmu'})"
     root.set("generationTool", tool)

@@ -1,0 +1,400 @@
+"""The engine's algorithm seam: how the master advances the coupled instances in time.
+
+An :class:`Algorithm` gets the checked :class:`~wmr_cosim.engine.plan.Plan` before anything
+is loaded (:meth:`Algorithm.check`: refuse what it cannot run) and, once every instance is
+initialized, a :class:`RunContext` to run the macro steps in (:meth:`Algorithm.run`). It
+drives the instances through their :class:`~wmr_cosim.engine.instance.HotCalls` and
+:func:`step_groups`, records rows with :meth:`RunContext.record` and leaves the progress bar
+and CSV flushes to :class:`Housekeeping`. The master does everything before (planning,
+loading, initialization) and after (termination, freeing, keeping the rows of a failed run).
+
+The fixed-step algorithms (:class:`FixedStep`: ``"gauss-seidel"`` and ``"jacobi"``):
+macro step ``n`` covers ``[t_n, t_n+1]`` with ``t_n = t0 + n * base_step`` (an integer step
+count, so the grid does not drift). An instance with ``step_multiple = m`` is stepped when
+``n % m == 0`` with ``doStep(t_n, m * base_step)``; between its communication points its
+inputs are not set and its outputs keep the values read at its last one.
+
+* Gauss-Seidel: instances in execution order each set inputs from the current values
+  (instances earlier in the order have already stepped, so theirs are at ``t_n+m``), step,
+  and read outputs.
+* Jacobi: all due instances set inputs from the values held at ``t_n``, then all step, then
+  all outputs are read.
+
+Both are one loop over *groups*: within a group every instance sets its inputs, then every
+one steps, then every one reads; Gauss-Seidel has one group per instance, Jacobi one group.
+Sources are sampled at ``t_n`` and held over the step. A row is recorded every
+``record_interval`` and at the last step; it holds the latest values read.
+
+An FMU's request to end the run (``fmi2Discard`` with ``fmi2Terminated`` true,
+:meth:`~wmr_cosim.engine.instance.Instance.accept_termination`) ends a fixed-step run
+normally at its ``fmi2LastSuccessfulTime`` t_s: the other instances complete the macro step;
+when t_s is a later communication point the run goes on up to it (the instance is not due
+before it) and a complete row is recorded there; when t_s falls inside the step, the run ends
+at the last row recorded (the others have moved on, so no row at t_s would be consistent),
+except that a lone instance gets its last row at t_s, as ``fmpy.simulate_fmu`` records it.
+
+With ``real_time`` the loop is paced against the wall clock (:class:`Housekeeping`).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import logging
+import math
+import time as _time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from fmpy.fmi2 import fmi2True
+
+from wmr_cosim.engine.instance import DISCARD, HotCalls, Instance, get_outputs, set_inputs
+from wmr_cosim.engine.options import FIXED_STEP_ALGORITHMS
+from wmr_cosim.engine.plan import Plan
+from wmr_cosim.engine.results import Recorder, RowWriter
+
+log = logging.getLogger(__name__)
+
+PROGRESS_PERIOD = 0.1  # s of wall time between progress-bar updates
+REAL_TIME_SLACK = 0.05  # s of wall time a paced run may lag before it says it fell behind
+FLUSH_PERIOD = 1.0  # s of wall time between CSV flushes (the promise is at most 2 s)
+_MAX_SCHEDULE = 10_000  # longest common period of the step multiples given a per-phase list
+
+
+@dataclass
+class RunContext:
+    """What an algorithm runs the macro steps in, made by the master after initialization.
+
+    ``instances`` are in execution order (:mod:`wmr_cosim.engine.graph`); ``state`` is the
+    master's value array (slot 0 time, then every value read from the FMUs, whose output
+    buffers are views into it) and ``state_c`` the same memory as a ctypes array (cheaper to
+    index per element). ``recorder`` already holds the row of ``t0``.
+    """
+
+    plan: Plan
+    instances: list[Instance]
+    state: np.ndarray
+    state_c: Any
+    recorder: Recorder
+    writer: RowWriter | None
+    start_time: float
+    base_step: float
+    progress: bool
+    real_time: float | None = None  # simulated s per wall-clock s (None: as fast as possible)
+    _contiguous: bool = field(init=False, default=False)
+
+    def __post_init__(self) -> None:
+        # When the recorded columns are the first slots of the state in order (the default:
+        # all outputs, all Real), a row is one memmove instead of a gather.
+        slots = self.plan.record_slots
+        self._contiguous = bool(np.array_equal(slots, np.arange(len(slots))))
+
+    def record(self, t: float) -> None:
+        """Record the current values as the row of time ``t``.
+
+        Args:
+            t: the time of the row [s].
+        """
+        recorder, state = self.recorder, self.state
+        count = recorder.count
+        rows = recorder.rows
+        if count >= len(rows):  # never: the plan counts the record steps; memmove can't check
+            raise RuntimeError(f"internal error: row {count} of {len(rows)} at t={t!r}")
+        state[0] = t
+        if self._contiguous:
+            ctypes.memmove(
+                rows.ctypes.data + count * rows.strides[0], state.ctypes.data, 8 * rows.shape[1]
+            )
+        else:
+            np.take(state, self.plan.record_slots, out=rows[count], mode="clip")
+        recorder.count = count + 1
+
+
+class Housekeeping:
+    """The progress bar and the periodic CSV flushes of a run, at most every 0.1 s of wall time,
+    and with ``ctx.real_time`` the pacing against the wall clock: before a macro step would run
+    ahead of ``t0 + real_time * wall time`` it sleeps; when it falls behind by more than
+    :data:`REAL_TIME_SLACK` it logs a warning once, and the largest lag when it closes.
+
+    Args:
+        ctx: the run.
+        total: the progress bar's total (steps, or simulated seconds).
+        unit: its unit.
+        desc: its label.
+        bar_format: a tqdm bar format (None: tqdm's).
+    """
+
+    def __init__(
+        self,
+        ctx: RunContext,
+        total: float,
+        unit: str,
+        desc: str,
+        bar_format: str | None = None,
+    ):
+        self.writer = ctx.writer
+        self.recorder = ctx.recorder
+        self.bar: Any = None
+        if ctx.progress:
+            from tqdm import tqdm
+
+            extra = {"bar_format": bar_format} if bar_format else {}
+            self.bar = tqdm(total=total, unit=unit, desc=desc, leave=True, **extra)
+        self.pace = ctx.real_time
+        self.t0 = float(ctx.start_time)
+        self.active = self.bar is not None or self.writer is not None or self.pace is not None
+        self.next_progress = self.next_flush = self.wall0 = _time.monotonic()
+        self.shown = 0.0
+        self.lag_max, self.lag_time = 0.0, self.t0
+
+    def tick(self, done: float, t: float | None = None) -> None:
+        """Called after each macro step: pace, update the bar, flush the CSV if it is time.
+
+        Args:
+            done: the progress so far, in the bar's unit.
+            t: the simulated time reached [s] (for the pacing; None: not paced).
+        """
+        now = _time.monotonic()
+        if self.pace is not None and t is not None:
+            now = self._keep_pace(now, t)
+        if now < self.next_progress:
+            return
+        self.next_progress = now + PROGRESS_PERIOD
+        if self.bar is not None:
+            self.bar.update(done - self.shown)
+            self.shown = done
+        if self.writer is not None and now >= self.next_flush:
+            self.next_flush = now + FLUSH_PERIOD
+            self.writer.write(self.recorder.rows[self.writer.rows_written : self.recorder.count])
+            self.writer.flush()
+
+    def _keep_pace(self, now: float, t: float) -> float:
+        due = self.wall0 + (t - self.t0) / self.pace
+        if now < due:
+            _time.sleep(due - now)
+            return _time.monotonic()
+        lag = now - due
+        if lag > self.lag_max:
+            if self.lag_max <= REAL_TIME_SLACK < lag:
+                log.warning(
+                    "real time: the run fell behind the wall clock by %.3g s at t=%.12g "
+                    "(it cannot keep %g x real time)",
+                    lag,
+                    t,
+                    self.pace,
+                )
+            self.lag_max, self.lag_time = lag, t
+        return now
+
+    def close(self, done: float) -> None:
+        """Show the final progress and close the bar (the master writes the last rows).
+
+        Args:
+            done: the progress reached, in the bar's unit.
+        """
+        if self.bar is not None:
+            self.bar.update(done - self.shown)
+            self.bar.close()
+        if self.pace is not None and self.lag_max > REAL_TIME_SLACK:
+            log.warning(
+                "real time: the largest lag behind the wall clock was %.3g s (at t=%.12g)",
+                self.lag_max,
+                self.lag_time,
+            )
+
+
+class Algorithm:
+    """How the master advances the instances from t0 to the stop time (the engine's seam).
+
+    Subclasses set :attr:`name` and implement :meth:`run`; :meth:`check` refuses what they
+    cannot run. One object serves one :class:`~wmr_cosim.engine.master.CoSimulation`.
+    """
+
+    name = ""
+
+    def check(self, plan: Plan) -> None:
+        """Refuse (raise a WmrCosimError) what this algorithm cannot run; called before loading.
+
+        Args:
+            plan: the checked plan of the co-simulation.
+        """
+
+    def run(self, ctx: RunContext) -> None:
+        """Run every macro step, recording rows into ``ctx.recorder``.
+
+        Args:
+            ctx: the initialized instances, the value array and the recorder.
+        """
+        raise NotImplementedError
+
+
+def step_groups(
+    groups: Sequence[Sequence[HotCalls]],
+    t: float,
+    state_c: Any,
+    full: bool,
+    h: float = 0.0,
+    no_set_prior: int = fmi2True,
+    ends: bool = False,
+) -> HotCalls | None:
+    """One macro step from ``t``: per group, set every input, step every one, read every one.
+
+    Args:
+        groups: the due instances in groups (Gauss-Seidel: one per instance; Jacobi: one).
+        t: the start of the step [s].
+        state_c: the value array (ctypes view).
+        full: read every output (a row is recorded after this step), not only connected ones.
+        h: the step [s] of instances whose ``step_size`` is 0 (a variable step).
+        no_set_prior: ``noSetFMUStatePriorToCurrentPoint`` (fmi2False: may be rolled back).
+        ends: accept an FMU's request to end the run (a discard with ``fmi2Terminated``):
+            the step is completed for the others and that instance is returned at the end.
+
+    Returns:
+        The instance whose ``fmi2DoStep`` returned discard, at once (None if none did); with
+        ``ends``, an instance that asked to end the run (its ``terminated_at`` set), after the
+        step. Other statuses above warning raise through :meth:`Instance.check`.
+    """
+    ended = None
+    for group in groups:
+        for hot in group:
+            set_inputs(hot, t, state_c)
+        for hot in group:
+            status = hot.do_step(hot.component, t, hot.step_size or h, no_set_prior)
+            if status:
+                if status == DISCARD:
+                    if ends and hot.instance.accept_termination(t):
+                        ended = hot
+                        continue
+                    return hot
+                hot.instance.check(status, "fmi2DoStep", t)
+        for hot in group:
+            get_outputs(hot, t, full)
+    return ended
+
+
+class FixedStep(Algorithm):
+    """Gauss-Seidel or Jacobi with a fixed base step (see the module docstring).
+
+    Args:
+        name: ``"gauss-seidel"`` or ``"jacobi"``.
+    """
+
+    def __init__(self, name: str = "gauss-seidel"):
+        if name not in FIXED_STEP_ALGORITHMS:
+            raise ValueError(f"not a fixed-step algorithm: {name!r}")
+        self.name = name
+
+    def groups(self, due: list[HotCalls]) -> list[list[HotCalls]]:
+        """The groups of one macro step: one per instance (Gauss-Seidel), or one (Jacobi).
+
+        Args:
+            due: the instances due at this step, in execution order.
+        """
+        if self.name == "jacobi":
+            return [due] if due else []
+        return [[hot] for hot in due]
+
+    def run(self, ctx: RunContext) -> None:
+        """Every macro step of the run (see the module docstring).
+
+        Args:
+            ctx: the initialized instances, the value array and the recorder.
+        """
+        ordered = ctx.instances
+        # On steps that record no row an instance stepping every base step reads only its
+        # connected outputs; one with a longer period always reads everything (its reads must
+        # cover rows recorded between its points).
+        hots = [
+            s.hot
+            if s.step_multiple == 1
+            else s.hot._replace(conn_vr=s.hot.out_vr, n_conn=s.hot.n_out)
+            for s in ordered
+        ]
+        multiples = [s.step_multiple for s in ordered]
+        # The groups due at each phase of the common period, so the loop needs no
+        # per-instance modulo test. Periods with no short common multiple fall back to
+        # groups built at each step.
+        period = math.lcm(*multiples)
+        schedule = None
+        if period <= _MAX_SCHEDULE:
+            schedule = [
+                self.groups([h for h, m in zip(hots, multiples, strict=True) if k % m == 0])
+                for k in range(period)
+            ]
+        plan = ctx.plan
+        t0, h = float(ctx.start_time), float(ctx.base_step)
+        n_steps, every = plan.n_steps, plan.record_every
+        state_c = ctx.state_c
+        record = ctx.record
+        next_record = min(every, n_steps)
+        stop_after = n_steps  # earlier when an FMU asks to end the run
+        chores = Housekeeping(ctx, n_steps, "step", "co-simulation")
+        busy = chores.active
+        n1 = 0
+        try:
+            for n in range(n_steps):
+                t = t0 + n * h
+                recording = n + 1 == next_record
+                if schedule is not None:
+                    groups = schedule[n % period]
+                else:
+                    groups = self.groups(
+                        [hot for hot, m in zip(hots, multiples, strict=True) if n % m == 0]
+                    )
+                bad = step_groups(groups, t, state_c, recording, ends=True)
+                if bad is not None:
+                    if bad.instance.terminated_at is None:
+                        bad.instance.check(DISCARD, "fmi2DoStep", t)  # raises FMUError
+                    stop_after = _stop_step(ctx, bad.instance, n, stop_after)
+                    if stop_after == n:  # inside this step: no later common point
+                        _last_row(ctx, bad.instance, hots)
+                        break
+                    if stop_after == n + 1 and not recording:  # the last row: read it all
+                        for hot in hots:
+                            get_outputs(hot, t, True)
+                        recording = True
+                    next_record = min(next_record, stop_after)
+                n1 = n + 1
+                if recording:
+                    record(t0 + n1 * h)
+                    next_record = n1 + every if n1 + every <= stop_after else stop_after
+                if busy:
+                    chores.tick(n1, t0 + n1 * h)
+                if n1 >= stop_after:
+                    break
+        finally:
+            chores.close(n1)  # n1: the last macro step completed
+
+
+def _stop_step(ctx: RunContext, instance: Instance, n: int, stop_after: int) -> int:
+    """The macro step after which the run ends, for ``instance``'s request during step ``n``.
+
+    Its time t_s lies in ``[t_n, t_n + m h]``: the last grid point ``<= t_s`` (``n`` when t_s
+    is inside step n), never past an earlier request or the stop.
+    """
+    assert instance.terminated_at is not None
+    steps = (instance.terminated_at - ctx.start_time) / ctx.base_step
+    n_end = round(steps)
+    if abs(steps - n_end) > 1e-9 * max(1.0, abs(steps)):
+        n_end = math.floor(steps)
+    return max(n, min(stop_after, n_end))
+
+
+def _last_row(ctx: RunContext, instance: Instance, hots: Sequence[HotCalls]) -> None:
+    """A request to end inside a step: a last row at t_s for a lone instance (see the module)."""
+    t_s = instance.terminated_at
+    rows, count = ctx.recorder.rows, ctx.recorder.count
+    last = float(rows[count - 1, 0])
+    if len(hots) == 1 and t_s is not None and t_s > last + 1e-9 * max(1.0, abs(last)):
+        get_outputs(hots[0], t_s, True)
+        ctx.record(t_s)
+
+
+def algorithm_named(name: str) -> Algorithm:
+    """The fixed-step algorithm of that name (the adaptive one needs its settings).
+
+    Args:
+        name: one of :data:`FIXED_STEP_ALGORITHMS`.
+    """
+    return FixedStep(name)
