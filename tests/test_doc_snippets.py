@@ -1,0 +1,46 @@
+"""The Python recipes of docs/importing.md run as written (issue 19).
+
+Each ```python block of the page runs, in order, in a folder that holds ``fig4.ssp`` made by
+the command the page gives (``wmr-cosim export-ssp scenarios/paper_fig4.toml -o fig4.ssp``),
+in this process (the FMUs' exit-time unload hook makes a fresh interpreter's exit status
+unreliable; the test session ends without it).
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+from wmr_cosim.cli import main as cli_main
+
+ROOT = Path(__file__).resolve().parent.parent
+PAGE = ROOT / "docs" / "importing.md"
+
+
+def python_blocks(text: str) -> list[str]:
+    return re.findall(r"```python\n(.*?)```", text, flags=re.DOTALL)
+
+
+def test_the_page_has_the_recipes():
+    blocks = python_blocks(PAGE.read_text())
+    joined = "\n".join(blocks)
+    assert len(blocks) >= 3
+    for needed in ("fmpy_parameter_set", "log_output_level", "last_real_values",
+                   "write_host_config"):  # fmt: skip
+        assert needed in joined, needed
+
+
+def test_importing_recipes_run_as_written(tmp_path, monkeypatch, capsys, built_fmus):
+    pytest.importorskip("libcosimpy", reason="libcosimpy (test extra) is not installed")
+    monkeypatch.chdir(tmp_path)
+    assert cli_main(["export-ssp", str(ROOT / "scenarios" / "paper_fig4.toml"), "-o",
+                     "fig4.ssp"]) == 0  # fmt: skip
+    capsys.readouterr()
+    for k, block in enumerate(python_blocks(PAGE.read_text())):
+        exec(compile(block, f"{PAGE.name}, python block {k + 1}", "exec"), {})
+    out = capsys.readouterr().out
+    x, y = (float(v) for v in re.search(r"x = (\S+) m, y = (\S+) m", out).groups())
+    assert 0.3 < x < 0.7 and abs(y) < 0.05  # Fig. 4 at 3 s: ~0.5 m along, e_y decaying
+    assert (tmp_path / "host" / "host.cfg").is_file()
