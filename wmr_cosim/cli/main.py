@@ -31,6 +31,7 @@ FEATURE_COMMANDS = (
     "wmr_cosim.cli.compare",
     "wmr_cosim.cli.sweep",
     "wmr_cosim.cli.fmu_finish",
+    "wmr_cosim.cli.export_fmu",
 )
 
 
