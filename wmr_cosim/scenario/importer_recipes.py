@@ -117,7 +117,7 @@ def write_host_config(scenario: Any, folder: str | Path) -> tuple[Path, list[str
     from wmr_cosim.engine.sources import Constant
     from wmr_cosim.errors import ScenarioError
 
-    folder = Path(folder)
+    folder = Path(folder).resolve()  # the C host needs absolute paths and file:// URIs
     folder.mkdir(parents=True, exist_ok=True)
     sim = scenario.cosimulation()
     n_steps = round((sim.stop_time - sim.start_time) / sim.base_step)
