@@ -112,3 +112,31 @@ def test_labels_must_be_unique(capsys):
         ["compare", str(FIG4), "--swap", "a:path.k=2", "--swap", "a:path.k=3", "--stop-time", "1"]
     )
     assert code == 2 and "used twice" in capsys.readouterr().err
+
+
+def test_compare_without_a_path_controller_draws_what_applies(tmp_path, built_fmus):
+    """Fig. 3 (no path controller, the vehicle at rest): no cross-track or trajectory plot,
+    the velocity-loop overlay, no matplotlib warning, and no folders of an earlier compare."""
+    import subprocess
+    import sys
+
+    fig3 = Path(__file__).resolve().parent.parent / "scenarios" / "paper_fig3.toml"
+    out = tmp_path / "cmp"
+
+    def run(*swaps: str) -> subprocess.CompletedProcess:
+        argv = [sys.executable, "-m", "wmr_cosim", "compare", str(fig3), "--out", str(out), "-q"]
+        for swap in swaps:
+            argv += ["--swap", swap]
+        return subprocess.run(argv, capture_output=True, text=True, timeout=600)
+
+    first = run("pi:motor=PIMotorControl")
+    assert first.returncode == 0, first.stderr
+    assert not first.stderr.strip(), first.stderr  # -q: nothing, matplotlib included
+    pngs = {p.name for p in out.glob("compare_*.png")}
+    assert "compare_velocity_loop.png" in pngs
+    assert "compare_cross_track.png" not in pngs and "compare_trajectory.png" not in pngs
+    assert (out / "pi" / "results.csv").is_file()
+    second = run("again:motor=PIMotorControl")
+    assert second.returncode == 0, second.stderr
+    assert not (out / "pi").exists()  # the earlier compare's variant is gone
+    assert (out / "again" / "results.csv").is_file() and (out / "base" / "results.csv").is_file()

@@ -8,7 +8,8 @@ ports), then writes to ``OUT`` (default ``results/compare_<scenario>``):
 - ``comparison.csv`` and ``comparison.md``: one row per variant, the metrics of
   :data:`COLUMNS` (SI units: those of :mod:`wmr_cosim.robot.metrics` and a few of the inner loops);
 - ``compare_cross_track.png``, ``compare_trajectory.png``, ``compare_steering.png``,
-  ``compare_speed.png``: the variants overlaid;
+  ``compare_speed.png``, ``compare_velocity_loop.png``: the variants overlaid, each only
+  when the runs have what it shows (no cross-track plot without a path controller);
 - ``<label>/results.csv``: every variant's recorded results.
 
 A ``--swap`` value is ``[LABEL:]ITEM[,ITEM...]`` where an item is ``INSTANCE=FMU`` (a swap) or
@@ -537,6 +538,8 @@ def compare(
         except ScenarioError as err:
             raise ScenarioError(f"variant {label!r}: {err}") from None
     out = Path(out_dir) if out_dir is not None else None
+    if out is not None:
+        _remove_earlier_outputs(out)  # an earlier compare's variants are not this one's
     runs = []
     for label, variant in todo:
         csv_path = out / _safe_name(label) / "results.csv" if out is not None else None
@@ -572,7 +575,12 @@ def compare(
 
 
 def plot_overlays(table: Comparison, out_dir: str | Path, roles: Roles = PAPER_NAMES) -> list[Path]:
-    """Overlay plots of all runs: cross-track error, trajectories, steering, speed.
+    """Overlay plots of all runs, each only where the runs have what it shows.
+
+    Cross-track error (runs with a path controller), trajectories (when the guide point
+    moves more than 1 mm), steering, speed, and the steering motor's velocity loop against its
+    reference model, eq. (8) (runs with the motor control's ``omega_steer_model``, as in
+    Fig. 3 where nothing drives).
 
     Args:
         table: the comparison.
@@ -595,6 +603,20 @@ def plot_overlays(table: Comparison, out_dir: str | Path, roles: Roles = PAPER_N
     runs = [r for r in table.runs if r.result is not None and len(r.result)]
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     written = []
+    column = {
+        "e_y": f"{roles.path}.e_y",
+        "x": f"{roles.plant}.x",
+        "y": f"{roles.plant}.y",
+        "alpha": f"{roles.plant}.alpha",
+        "alpha_ref": f"{roles.path}.alpha_ref",
+        "v": f"{roles.plant}.v",
+        "v_ref": f"{roles.path}.v_ref",
+        "omega": f"{roles.plant}.omega_steer",
+        "omega_model": f"{roles.motor}.omega_steer_model",
+    }
+
+    def having(*keys: str) -> list[tuple[int, VariantRun]]:
+        return [(i, r) for i, r in enumerate(runs) if all(column[k] in r.result for k in keys)]
 
     def finish(fig, ax, kind: str) -> None:
         ax.grid(True, alpha=0.3)
@@ -605,92 +627,100 @@ def plot_overlays(table: Comparison, out_dir: str | Path, roles: Roles = PAPER_N
         plt.close(fig)
         written.append(target)
 
-    column = {
-        "e_y": f"{roles.path}.e_y",
-        "x": f"{roles.plant}.x",
-        "y": f"{roles.plant}.y",
-        "alpha": f"{roles.plant}.alpha",
-        "alpha_ref": f"{roles.path}.alpha_ref",
-        "v": f"{roles.plant}.v",
-        "v_ref": f"{roles.path}.v_ref",
-    }
+    if having("e_y"):
+        fig, ax = plt.subplots(figsize=(8, 4.2))
+        for i, run in having("e_y"):
+            ax.plot(run.result.time, 1e3 * run.result[column["e_y"]], color=colors[i % 10],
+                    label=run.label)  # fmt: skip
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("cross-track error e_y of R [mm]")
+        ax.set_title(f"{name}: cross-track error")
+        finish(fig, ax, "cross_track")
 
-    fig, ax = plt.subplots(figsize=(8, 4.2))
-    for i, run in enumerate(runs):
-        if column["e_y"] in run.result:
-            ax.plot(
-                run.result.time,
-                1e3 * run.result[column["e_y"]],
-                color=colors[i % 10],
-                label=run.label,
-            )
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("cross-track error e_y of R [mm]")
-    ax.set_title(f"{name}: cross-track error")
-    finish(fig, ax, "cross_track")
+    moving = [
+        (i, r)
+        for i, r in having("x", "y")
+        if max(np.ptp(r.result[column["x"]]), np.ptp(r.result[column["y"]])) > 1e-3
+    ]
+    if moving:
+        fig, ax = plt.subplots(figsize=(7, 6))
+        ref = reference_path(table.scenario, roles.path)
+        if ref is not None:
+            xs = np.concatenate([r.result[column["x"]] for _, r in moving])
+            margin = float(np.ptp(xs)) / 2 + 0.5
+            rx, ry = ref.sample(800, margin=margin)
+            if not math.isfinite(ref.length):  # the line: centred on the runs
+                c = 0.5 * (xs.min() + xs.max()) - ref.x0
+                rx, ry = rx + c * math.cos(ref.heading), ry + c * math.sin(ref.heading)
+            ax.plot(rx, ry, "k--", lw=1, label="reference path")
+        for i, run in moving:
+            ax.plot(run.result[column["x"]], run.result[column["y"]], color=colors[i % 10],
+                    lw=1.2, label=run.label)  # fmt: skip
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_title(f"{name}: trajectories of R (true scale)")
+        finish(fig, ax, "trajectory")
 
-    fig, ax = plt.subplots(figsize=(7, 6))
-    ref = reference_path(table.scenario, roles.path)
-    if ref is not None:
-        xs = np.concatenate(
-            [r.result[column["x"]] for r in runs if column["x"] in r.result] or [np.zeros(1)]
-        )
-        margin = float(np.ptp(xs)) / 2 + 0.5 if len(xs) else 1.0
-        rx, ry = ref.sample(800, margin=margin)
-        if not math.isfinite(ref.length):  # the line: centred on the runs
-            c = 0.5 * (xs.min() + xs.max()) - ref.x0
-            rx, ry = rx + c * math.cos(ref.heading), ry + c * math.sin(ref.heading)
-        ax.plot(rx, ry, "k--", lw=1, label="reference path")
-    for i, run in enumerate(runs):
-        if column["x"] in run.result:
-            ax.plot(
-                run.result[column["x"]],
-                run.result[column["y"]],
-                color=colors[i % 10],
-                lw=1.2,
-                label=run.label,
-            )
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_title(f"{name}: trajectories of R (true scale)")
-    finish(fig, ax, "trajectory")
+    if having("alpha"):
+        fig, ax = plt.subplots(figsize=(8, 4.2))
+        for i, run in having("alpha"):
+            c = colors[i % 10]
+            ax.plot(run.result.time, run.result[column["alpha"]], color=c,
+                    label=f"{run.label}: alpha")  # fmt: skip
+            if column["alpha_ref"] in run.result:
+                ax.plot(run.result.time, run.result[column["alpha_ref"]], "--", color=c, lw=0.8,
+                        label=f"{run.label}: alpha_ref")  # fmt: skip
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("steering angle [rad]")
+        ax.set_title(f"{name}: steering (solid: plant, dashed: command)")
+        finish(fig, ax, "steering")
 
-    fig, ax = plt.subplots(figsize=(8, 4.2))
-    for i, run in enumerate(runs):
-        c = colors[i % 10]
-        if column["alpha"] in run.result:
-            ax.plot(
-                run.result.time, run.result[column["alpha"]], color=c, label=f"{run.label}: alpha"
-            )
-        if column["alpha_ref"] in run.result:
-            ax.plot(
-                run.result.time,
-                run.result[column["alpha_ref"]],
-                "--",
-                color=c,
-                lw=0.8,
-                label=f"{run.label}: alpha_ref",
-            )
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("steering angle [rad]")
-    ax.set_title(f"{name}: steering (solid: plant, dashed: command)")
-    finish(fig, ax, "steering")
+    if having("v"):
+        fig, ax = plt.subplots(figsize=(8, 4.2))
+        for i, run in having("v"):
+            ax.plot(run.result.time, run.result[column["v"]], color=colors[i % 10],
+                    label=run.label)  # fmt: skip
+        first = having("v_ref")
+        if first:
+            run = first[0][1]
+            ax.plot(run.result.time, run.result[column["v_ref"]], "k:", lw=1,
+                    label=f"v_ref ({run.label})")  # fmt: skip
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("speed of R [m/s]")
+        ax.set_title(f"{name}: speed")
+        finish(fig, ax, "speed")
 
-    fig, ax = plt.subplots(figsize=(8, 4.2))
-    for i, run in enumerate(runs):
-        if column["v"] in run.result:
-            ax.plot(run.result.time, run.result[column["v"]], color=colors[i % 10], label=run.label)
-    if runs and column["v_ref"] in runs[0].result:
-        ax.plot(
-            runs[0].result.time,
-            runs[0].result[column["v_ref"]],
-            "k:",
-            lw=1,
-            label=f"v_ref ({runs[0].label})",
-        )
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("speed of R [m/s]")
-    ax.set_title(f"{name}: speed")
-    finish(fig, ax, "speed")
+    if having("omega", "omega_model"):
+        fig, ax = plt.subplots(figsize=(8, 4.2))
+        for i, run in having("omega", "omega_model"):
+            c = colors[i % 10]
+            ax.plot(run.result.time, run.result[column["omega"]], color=c,
+                    label=f"{run.label}: Omega")  # fmt: skip
+            ax.plot(run.result.time, run.result[column["omega_model"]], "--", color=c, lw=0.8,
+                    label=f"{run.label}: Omega*, eq. (8)")  # fmt: skip
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("steering motor speed [rad/s]")
+        ax.set_title(f"{name}: velocity loop (solid: motor, dashed: reference model)")
+        finish(fig, ax, "velocity_loop")
     return written
+
+
+def _remove_earlier_outputs(out: Path) -> None:
+    """Remove what an earlier compare wrote into ``out``: the variant folders its
+    ``comparison.csv`` lists and its ``compare_*.png`` (nothing else is touched)."""
+    import shutil
+
+    table = out / "comparison.csv"
+    if table.is_file():
+        try:
+            with table.open(newline="") as fh:
+                labels = [row["label"] for row in csv.DictReader(fh) if row.get("label")]
+        except (OSError, KeyError, csv.Error):
+            labels = []
+        for label in labels:
+            folder = out / _safe_name(label)
+            if folder.is_dir() and folder.resolve().parent == out.resolve():
+                shutil.rmtree(folder, ignore_errors=True)
+    for png in out.glob("compare_*.png"):
+        png.unlink(missing_ok=True)
