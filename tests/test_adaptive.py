@@ -422,3 +422,43 @@ def test_parse_adaptive_defaults():
     settings = parse_adaptive({})
     assert settings == AdaptiveSettings()
     assert settings.estimator == "doubling" and settings.multirate == "synchronous"
+
+
+# --- the start of a correct scenario runs without a warning (issue 19) ------------------------
+
+
+@pytest.mark.parametrize(
+    "settings",
+    [None, {"tolerance": 1e-3, "min_step": 5e-5, "max_step": 0.01,
+            "base_algorithm": "gauss-seidel"}],  # fmt: skip
+    ids=["defaults", "documented example"],
+)
+def test_fig4_adaptive_start_is_a_jump_not_a_tolerance_warning(settings, caplog, built_fmus):
+    """At t = 0 the motor control latches its first measurement: the exchanged signals jump
+    within the first step, and the doubling error falls only in proportion to the step (it
+    would fall as H^2 for a coupling error). That step is accepted at min_step and reported
+    as information, not as a tolerance the settings miss."""
+    import logging
+    from dataclasses import replace
+
+    from wmr_cosim.scenario import load, parse_adaptive
+
+    scenario = load(SCENARIOS / "paper_fig4.toml")
+    scenario = replace(
+        scenario,
+        stop_time=0.5,
+        algorithm="adaptive",
+        adaptive=parse_adaptive(settings) if settings else None,
+    )
+    with caplog.at_level(logging.INFO, logger="wmr_cosim"), scenario.cosimulation() as sim:
+        sim.run()
+    messages = [r.getMessage() for r in caplog.records]
+    assert not [m for m in messages if "exceeded the tolerance" in m]
+    jumps = [m for m in messages if "contain a jump" in m]
+    assert jumps and "at t=0 s" in jumps[0]
+    steps = sim.steps
+    first = steps["time"] == 0.0
+    errors, h = steps["error"][first], steps["step"][first]
+    # the measured order of the error at t = 0 is about 1 (a jump), not 2
+    order = np.log(errors[-2] / errors[-1]) / np.log(h[-2] / h[-1])
+    assert 0.5 < order < 1.5

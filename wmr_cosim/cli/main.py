@@ -347,7 +347,9 @@ def main(argv: list[str] | None = None) -> int:
         argv: the arguments after ``wmr-cosim`` (None: ``sys.argv[1:]``).
     """
     args = make_parser().parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format="%(name)s: %(levelname)s: %(message)s")
+    # -q: warnings and errors only (the informational lines go with the summary)
+    level = logging.WARNING if getattr(args, "quiet", False) else logging.INFO
+    logging.basicConfig(level=level, format="%(name)s: %(levelname)s: %(message)s")
     try:
         return args.func(args)
     except WmrCosimError as err:

@@ -531,6 +531,8 @@ class Adaptive(Algorithm):
         after_reject = False
         saved: list[Any] | None = None
         forced, worst_forced = 0, (0.0, 0.0)
+        jumps, worst_jump = 0, (0.0, 0.0)
+        tried: list[tuple[int, float]] = []  # (n_h, err) of the rejected tries from this k
         try:
             while k < n_stop:
                 boundary = next_record
@@ -580,8 +582,13 @@ class Adaptive(Algorithm):
                 if err <= 1.0 or n_h <= n_min:
                     log_append((t, h, err, 1, 0, signal))
                     if not err <= 1.0:
-                        forced += 1
-                        worst_forced = max(worst_forced, (err, t))
+                        if _is_jump(tried, n_h, err, exponent):
+                            jumps += 1
+                            worst_jump = max(worst_jump, (err, t))
+                        else:
+                            forced += 1
+                            worst_forced = max(worst_forced, (err, t))
+                    tried = []
                     release(saved, t)
                     saved = None
                     k += n_h
@@ -600,6 +607,8 @@ class Adaptive(Algorithm):
                         chores.tick(round(k * q, 12))
                 else:
                     log_append((t, h, err, 0, 0, signal))
+                    if math.isfinite(err):
+                        tried.append((n_h, err))
                     restore(saved, t)
                     factor = _FAC_MIN  # also for an error that is not finite
                     if math.isfinite(err):
@@ -613,6 +622,19 @@ class Adaptive(Algorithm):
                 except Exception as exc:  # the first failure is the one reported
                     log.warning("while freeing saved FMU states: %s", exc)
             chores.close(round(k * q, 12))
+        if jumps:
+            # a jump of the exchanged signals within the step (a controller latching its
+            # first measurement at t0, a step change): smaller steps do not reduce it, so a
+            # step at min_step is the best there is, not a tolerance the settings miss
+            log.info(
+                "%d step(s) at min_step %g s contain a jump of the exchanged signals (the "
+                "error fell only in proportion to the step, largest scaled error %.3g at "
+                "t=%.12g s); accepted",
+                jumps,
+                n_min * q,
+                worst_jump[0],
+                worst_jump[1],
+            )
         if forced:
             log.warning(
                 "%d step(s) at min_step %g s exceeded the tolerance (largest scaled error %.3g "
@@ -622,6 +644,25 @@ class Adaptive(Algorithm):
                 worst_forced[0],
                 worst_forced[1],
             )
+
+
+def _is_jump(tried: list[tuple[int, float]], n_h: int, err: float, exponent: float) -> bool:
+    """Does the error of the tries from one time fall as a jump's (not a coupling error's)?
+
+    A coupling error of the estimator falls as ``H^(1/exponent)`` (H^2 for step doubling, H
+    for the difference); a jump of the exchanged signals within the step falls at most in
+    proportion to the step (it is sampled by one step of H or two of H/2 alike). The measured
+    order between the last rejected try and the step at min_step tells them apart, with the
+    threshold halfway between the two orders.
+    """
+    if not tried or err <= 0.0:
+        return False
+    n_prev, err_prev = tried[-1]
+    if n_prev <= n_h or err_prev <= 0.0:
+        return False
+    order = math.log(err_prev / err) / math.log(n_prev / n_h)
+    expected = 1.0 / exponent
+    return order < 0.5 * (1.0 + expected) if expected > 1.0 else False
 
 
 def _nominal(var: Any) -> float:
