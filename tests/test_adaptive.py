@@ -429,8 +429,10 @@ def test_parse_adaptive_defaults():
 
 @pytest.mark.parametrize(
     "settings",
-    [None, {"tolerance": 1e-3, "min_step": 5e-5, "max_step": 0.01,
-            "base_algorithm": "gauss-seidel"}],  # fmt: skip
+    [
+        None,
+        {"tolerance": 1e-3, "min_step": 5e-5, "max_step": 0.01, "base_algorithm": "gauss-seidel"},
+    ],  # fmt: skip
     ids=["defaults", "documented example"],
 )
 def test_fig4_adaptive_start_is_a_jump_not_a_tolerance_warning(settings, caplog, built_fmus):
