@@ -1,7 +1,8 @@
 """The Python recipes of docs/importing.md run as written (issue 19).
 
 Each ```python block of the page runs, in order, in a folder that holds ``fig4.ssp`` made by
-the command the page gives (``wmr-cosim export-ssp scenarios/paper_fig4.toml -o fig4.ssp``),
+the command the page gives (``wmr-cosim export-ssp scenarios/paper_fig4.toml -o fig4.ssp``)
+and ``fmus/`` (the built FMUs, every edition),
 in this process (the FMUs' exit-time unload hook makes a fresh interpreter's exit status
 unreliable; the test session ends without it).
 """
@@ -35,6 +36,9 @@ def test_the_page_has_the_recipes():
 def test_importing_recipes_run_as_written(tmp_path, monkeypatch, capsys, built_fmus):
     pytest.importorskip("libcosimpy", reason="libcosimpy (test extra) is not installed")
     monkeypatch.chdir(tmp_path)
+    from wmr_cosim.build import default_fmu_dir
+
+    (tmp_path / "fmus").symlink_to(default_fmu_dir())  # the page names fmus/ as built
     assert cli_main(["export-ssp", str(ROOT / "scenarios" / "paper_fig4.toml"), "-o",
                      "fig4.ssp"]) == 0  # fmt: skip
     capsys.readouterr()
