@@ -23,6 +23,8 @@ from wmr_cosim.scenario.importer_recipes import fmpy_parameter_set
 from wmr_cosim.scenario.ssp import export_ssp
 
 ROOT = Path(__file__).resolve().parent.parent
+
+
 # The FMI 3.0 scenarios (paper_fig4_fmi3, paper_fig4_me) wait for the master's FMI 3.0
 # support (issue 20); the SSP export checks a system with the master, and libcosim reads FMI
 # 1.0/2.0 only. Every FMI 2.0 scenario is here.
