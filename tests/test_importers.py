@@ -30,7 +30,6 @@ the C host (tests/c_host/cosim_host.c, our master's calls in our master's order)
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
 import sys
 from dataclasses import replace
@@ -45,11 +44,11 @@ from wmr_cosim.cli import main as cli_main
 from wmr_cosim.engine.results import Result
 from wmr_cosim.engine.sources import Constant, Step
 from wmr_cosim.scenario import InstanceConfig, Scenario, load_scenario
+from wmr_cosim.scenario.importer_recipes import fmpy_parameter_set, write_host_config
 from wmr_cosim.scenario.ssp import export_ssp, load_ssp
 
 REPO = Path(__file__).resolve().parent.parent
 FIG4 = REPO / "scenarios" / "paper_fig4.toml"
-C_SOURCE = Path(__file__).parent / "c_host" / "cosim_host.c"
 STOP = 3.0  # s
 H = 1e-3  # s
 STATES = ["plant.x", "plant.y", "plant.theta", "plant.alpha", "plant.v"]
@@ -112,26 +111,6 @@ def max_diff(a: np.ndarray, b: np.ndarray) -> float:
 
 
 # --- fmpy.ssp.simulate_ssp ----------------------------------------------------------------------
-
-
-def fmpy_parameter_set(ssp: Path):
-    """The SSD's parameter bindings, read by fmpy, as the parameter set simulate_ssp applies.
-
-    simulate_ssp parses bindings but does not apply them; it applies a ``parameter_set`` with
-    names ``component.variable``.
-    """
-    from fmpy.ssp.ssd import Parameter, ParameterSet, find_components, read_ssd
-
-    ssd = read_ssd(str(ssp), validate=True)
-    parameters = ParameterSet(name="bindings")
-    for component in find_components(ssd.system):
-        for binding in component.parameterBindings:
-            for pset in binding.parameterValues:
-                for p in pset.parameters:
-                    parameters.parameters.append(
-                        Parameter(name=f"{component.name}.{p.name}", type=p.type, value=p.value)
-                    )
-    return parameters
 
 
 def run_fmpy(ssp: Path) -> np.ndarray:
@@ -262,21 +241,6 @@ def test_libcosim_runs_the_path_controller_at_its_own_step(exports):
 
 
 @pytest.fixture(scope="module")
-def c_host(tmp_path_factory) -> Path:
-    gcc = shutil.which("gcc")
-    if gcc is None:
-        pytest.skip("gcc is not installed")
-    exe = tmp_path_factory.mktemp("c_host") / "cosim_host"
-    include = Path(fmpy.__file__).parent / "c-code"  # fmpy's copy of the FMI 2.0 headers
-    subprocess.run(
-        [gcc, "-std=c99", "-O2", "-Wall", "-Werror", f"-I{include}", str(C_SOURCE), "-o",
-         str(exe), "-ldl"],
-        check=True,
-    )  # fmt: skip
-    return exe
-
-
-@pytest.fixture(scope="module")
 def host_env_lines() -> str:
     """What `wmr-cosim host-env` prints: the lines a user runs before starting a C host."""
     done = subprocess.run(
@@ -290,63 +254,6 @@ def clean_environment() -> dict[str, str]:
     return {
         k: v for k, v in os.environ.items() if k not in ("LD_PRELOAD", "PYTHONHOME", "PYTHONPATH")
     }
-
-
-def write_host_config(scenario: Scenario, folder: Path) -> tuple[Path, list[str]]:
-    """The C host's configuration for a scenario (FMUs unzipped into ``folder``).
-
-    Returns the file and the recorded names: every Real output of every instance.
-    """
-    folder.mkdir(parents=True, exist_ok=True)
-    sim = scenario.cosimulation()
-    n_steps = round((sim.stop_time - sim.start_time) / sim.base_step)
-    every = round((sim.record_interval or sim.base_step) / sim.base_step)
-    lines = [
-        f"t0 {sim.start_time!r}",
-        f"step {sim.base_step!r}",
-        f"steps {n_steps}",
-        f"algorithm {sim.algorithm}",
-        f"record_every {every}",
-    ]
-    index = {spec.name: i for i, spec in enumerate(sim.instances)}
-    slots: dict[str, int] = {}
-    refs: dict[str, dict[str, object]] = {}
-    for i, spec in enumerate(sim.instances):
-        md = fmpy.read_model_description(str(spec.fmu))
-        unzipdir = Path(fmpy.extract(str(spec.fmu), unzipdir=str(folder / spec.name)))
-        resources = (unzipdir / "resources").as_uri()
-        lines.append(
-            f"instance {spec.name} {spec.step_multiple} {md.guid} "
-            f"{md.coSimulation.modelIdentifier} {unzipdir} {resources}"
-        )
-        refs[spec.name] = {v.name: v for v in md.modelVariables}
-        for name, value in spec.parameters.items():
-            v = refs[spec.name][name]
-            kind = {"Real": "R", "Integer": "I", "Boolean": "B"}[v.type]
-            lines.append(f"param {i} {kind} {v.valueReference} {float(value)!r}")
-        for v in md.modelVariables:
-            if v.causality == "output" and v.type == "Real":
-                slots[f"{spec.name}.{v.name}"] = len(slots) + 1
-                lines.append(f"read {i} {v.valueReference} {slots[f'{spec.name}.{v.name}']}")
-    for c in sim.connections:  # connections first, then sources, as the master orders them
-        inst, var = c.target.split(".", 1)
-        lines.append(f"feed {index[inst]} {refs[inst][var].valueReference} {slots[c.source]}")
-    for target, source in sim.sources.items():
-        assert isinstance(source, Constant | Step), "the C host knows constant and step sources"
-        inst, var = target.split(".", 1)
-        vr = refs[inst][var].valueReference
-        if isinstance(source, Step):
-            lines.append(
-                f"stepsource {index[inst]} {vr} {source.time!r} {source.before!r} {source.after!r}"
-            )
-        else:
-            lines.append(f"const {index[inst]} {vr} {source.value!r}")
-    lines.append(f"slots {len(slots) + 1}")
-    lines.append("order " + " ".join(str(index[n]) for n in sim.execution_order()))
-    lines += [f"record {slot} {name}" for name, slot in slots.items()]
-    config = folder / "host.cfg"
-    config.write_text("\n".join(lines) + "\n")
-    return config, list(slots)
 
 
 def run_c_host(exe: Path, config: Path, env_lines: str, out: Path) -> Result:
@@ -433,11 +340,17 @@ def test_host_env_cli_formats(capsys):
     ]
     assert cli_main(["host-env", "--system", "Windows"]) == 0
     out = capsys.readouterr().out
-    assert f'set "PATH={sys.base_prefix};%PATH%"' in out
-    assert "LD_PRELOAD" not in out
+    # this machine's paths mean nothing on Windows: Windows syntax and layout, a placeholder
+    prefix = f"C:\\Python{sys.version_info.major}{sys.version_info.minor}"
+    assert f'set "PATH={prefix};%PATH%"' in out
+    assert f'set "PYTHONPATH={prefix}\\Lib\\site-packages"' in out
+    settings = [line for line in out.splitlines() if line.startswith("set ")]
+    assert "LD_PRELOAD" not in out and sys.base_prefix not in out
+    assert all("/" not in line for line in settings)  # no path of this (Linux) machine
     assert cli_main(["host-env", "--system", "Windows", "--shell", "powershell"]) == 0
     assert "$env:PATH = " in capsys.readouterr().out
     assert cli_main(["host-env", "--json"]) == 0
     assert '"LD_PRELOAD"' in capsys.readouterr().out
-    assert cli_main(["host-env", "--system", "Darwin"]) == 1
-    assert "no macOS binary" in capsys.readouterr().out
+    assert cli_main(["host-env", "--system", "Darwin"]) == 2
+    said = capsys.readouterr()
+    assert said.out == "" and "no macOS binary" in said.err  # plainly, and no settings

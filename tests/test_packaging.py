@@ -17,8 +17,14 @@ def test_every_package_folder_is_declared():
         for init in folder.rglob("__init__.py"):
             parts = init.parent.relative_to(folder).parts
             found.add(".".join((name, *parts)))
-    assert found == declared, (
-        f"missing: {sorted(found - declared)}, extra: {sorted(declared - found)}"
+    # a data-only package (a folder of files, no __init__.py) is declared with its data
+    data_only = {
+        name
+        for name, folder in roots.items()
+        if name in config.get("package-data", {}) and not (folder / "__init__.py").exists()
+    }
+    assert found | data_only == declared, (
+        f"missing: {sorted(found - declared)}, extra: {sorted(declared - found - data_only)}"
     )
 
 

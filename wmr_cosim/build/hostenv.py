@@ -1,8 +1,9 @@
 """What a non-Python host needs to load this environment's pythonfmu FMUs (``wmr-cosim host-env``).
 
-A pythonfmu FMU's shared library embeds CPython but does not link it, and it finds neither
-the standard library nor NumPy on its own. A host that is not itself this Python (a C
-program, Simulink, Dymola, OpenModelica, libcosim's command-line tools) therefore needs:
+A pythonfmu FMU's shared library loads the host's CPython (it contains no interpreter and does
+not link libpython), and it finds neither the standard library nor NumPy on its own. A host
+that is not itself this Python (a C program, Simulink, Dymola, OpenModelica, libcosim's
+command-line tools) therefore needs:
 
 Linux
     ``LD_PRELOAD`` = this Python's ``libpython3.X.so.1.0`` (else ``undefined symbol:
@@ -14,6 +15,15 @@ Windows
     #110), plus ``PYTHONHOME`` and ``PYTHONPATH`` as on Linux.
 macOS
     nothing works: pythonfmu 0.7 ships no macOS binary.
+
+For another platform than this one (``--system Windows`` on Linux) the paths of this Python
+mean nothing there: the lines use that platform's syntax and layout around a placeholder for
+its Python installation, which the user replaces. ``--check`` (:mod:`wmr_cosim.build.host_check`)
+tests this machine instead of printing settings.
+
+The settings are for the host's process only: run the host in a subshell or with ``env``
+(``(eval "$(wmr-cosim host-env)" && exec ./my_host)``); an ``eval`` in the user's own shell
+would leave libpython preloaded into every later program of that shell.
 
 :func:`host_environment` computes the settings, :func:`format_environment` prints them as
 shell lines (POSIX ``sh``, Windows ``cmd`` or ``powershell``) or JSON. The C host test runs
@@ -79,7 +89,7 @@ def _site_packages() -> list[str]:
     return dirs
 
 
-def _libpython() -> Path | None:
+def libpython() -> Path | None:
     """This interpreter's shared libpython, or None if it is linked statically."""
     libdir = sysconfig.get_config_var("LIBDIR") or str(Path(sys.base_prefix) / "lib")
     names = [
@@ -114,6 +124,24 @@ def host_environment(system: str | None = None) -> HostEnvironment:
     if sys.base_exec_prefix != sys.base_prefix:
         home = f"{sys.base_prefix}{os.pathsep}{sys.base_exec_prefix}"
     pythonpath = (";" if system == "Windows" else os.pathsep).join(_site_packages())
+    if system == "Windows" and platform.system() != "Windows":
+        # this Python's paths mean nothing on Windows: that platform's layout around a
+        # placeholder for the Windows Python the host will use
+        prefix = f"C:\\Python{version.replace('.', '')}"
+        env.python = f"a Windows Python {version} installed in {prefix} (replace with yours)"
+        env.variables.append(("PATH", prefix, "prepend"))
+        env.variables.append(("PYTHONHOME", prefix, "set"))
+        env.variables.append(("PYTHONPATH", f"{prefix}\\Lib\\site-packages", "set"))
+        env.notes.append(
+            f"the FMU's DLL loads python3.dll / python{version.replace('.', '')}.dll from PATH; "
+            "it also needs the Microsoft Visual C++ 2015-2022 runtime (MSVCP140.dll, "
+            "VCRUNTIME140_1.dll)"
+        )
+        env.notes.append(
+            f"{prefix} is a placeholder: use the folder of the Windows Python (with NumPy) "
+            "that the host should load"
+        )
+        return env
     if system == "Windows":
         env.variables.append(("PATH", sys.base_prefix, "prepend"))
         env.notes.append(
@@ -125,8 +153,9 @@ def host_environment(system: str | None = None) -> HostEnvironment:
             "pythonfmu 0.7 FMUs contain no macOS binary (binaries/darwin64): no host on macOS "
             "can load them; run them on Linux or Windows"
         )
+        return env  # no settings: none would help
     else:
-        lib = _libpython()
+        lib = libpython()
         if lib is None:
             env.ok = False
             env.notes.append(

@@ -24,11 +24,22 @@ Both are one loop over *groups*: within a group every instance sets its inputs, 
 one steps, then every one reads; Gauss-Seidel has one group per instance, Jacobi one group.
 Sources are sampled at ``t_n`` and held over the step. A row is recorded every
 ``record_interval`` and at the last step; it holds the latest values read.
+
+An FMU's request to end the run (``fmi2Discard`` with ``fmi2Terminated`` true,
+:meth:`~wmr_cosim.engine.instance.Instance.accept_termination`) ends a fixed-step run
+normally at its ``fmi2LastSuccessfulTime`` t_s: the other instances complete the macro step;
+when t_s is a later communication point the run goes on up to it (the instance is not due
+before it) and a complete row is recorded there; when t_s falls inside the step, the run ends
+at the last row recorded (the others have moved on, so no row at t_s would be consistent),
+except that a lone instance gets its last row at t_s, as ``fmpy.simulate_fmu`` records it.
+
+With ``real_time`` the loop is paced against the wall clock (:class:`Housekeeping`).
 """
 
 from __future__ import annotations
 
 import ctypes
+import logging
 import math
 import time as _time
 from collections.abc import Sequence
@@ -43,7 +54,10 @@ from wmr_cosim.engine.options import FIXED_STEP_ALGORITHMS
 from wmr_cosim.engine.plan import Plan
 from wmr_cosim.engine.results import Recorder, RowWriter
 
+log = logging.getLogger(__name__)
+
 PROGRESS_PERIOD = 0.1  # s of wall time between progress-bar updates
+REAL_TIME_SLACK = 0.05  # s of wall time a paced run may lag before it says it fell behind
 FLUSH_PERIOD = 1.0  # s of wall time between CSV flushes (the promise is at most 2 s)
 _MAX_SCHEDULE = 10_000  # longest common period of the step multiples given a per-phase list
 
@@ -67,6 +81,7 @@ class RunContext:
     start_time: float
     base_step: float
     progress: bool
+    real_time: float | None = None  # simulated s per wall-clock s (None: as fast as possible)
     _contiguous: bool = field(init=False, default=False)
 
     def __post_init__(self) -> None:
@@ -97,7 +112,10 @@ class RunContext:
 
 
 class Housekeeping:
-    """The progress bar and the periodic CSV flushes of a run, at most every 0.1 s of wall time.
+    """The progress bar and the periodic CSV flushes of a run, at most every 0.1 s of wall time,
+    and with ``ctx.real_time`` the pacing against the wall clock: before a macro step would run
+    ahead of ``t0 + real_time * wall time`` it sleeps; when it falls behind by more than
+    :data:`REAL_TIME_SLACK` it logs a warning once, and the largest lag when it closes.
 
     Args:
         ctx: the run.
@@ -123,17 +141,23 @@ class Housekeeping:
 
             extra = {"bar_format": bar_format} if bar_format else {}
             self.bar = tqdm(total=total, unit=unit, desc=desc, leave=True, **extra)
-        self.active = self.bar is not None or self.writer is not None
-        self.next_progress = self.next_flush = _time.monotonic()
+        self.pace = ctx.real_time
+        self.t0 = float(ctx.start_time)
+        self.active = self.bar is not None or self.writer is not None or self.pace is not None
+        self.next_progress = self.next_flush = self.wall0 = _time.monotonic()
         self.shown = 0.0
+        self.lag_max, self.lag_time = 0.0, self.t0
 
-    def tick(self, done: float) -> None:
-        """Called after each macro step: update the bar, flush the CSV if it is time.
+    def tick(self, done: float, t: float | None = None) -> None:
+        """Called after each macro step: pace, update the bar, flush the CSV if it is time.
 
         Args:
             done: the progress so far, in the bar's unit.
+            t: the simulated time reached [s] (for the pacing; None: not paced).
         """
         now = _time.monotonic()
+        if self.pace is not None and t is not None:
+            now = self._keep_pace(now, t)
         if now < self.next_progress:
             return
         self.next_progress = now + PROGRESS_PERIOD
@@ -145,6 +169,24 @@ class Housekeeping:
             self.writer.write(self.recorder.rows[self.writer.rows_written : self.recorder.count])
             self.writer.flush()
 
+    def _keep_pace(self, now: float, t: float) -> float:
+        due = self.wall0 + (t - self.t0) / self.pace
+        if now < due:
+            _time.sleep(due - now)
+            return _time.monotonic()
+        lag = now - due
+        if lag > self.lag_max:
+            if self.lag_max <= REAL_TIME_SLACK < lag:
+                log.warning(
+                    "real time: the run fell behind the wall clock by %.3g s at t=%.12g "
+                    "(it cannot keep %g x real time)",
+                    lag,
+                    t,
+                    self.pace,
+                )
+            self.lag_max, self.lag_time = lag, t
+        return now
+
     def close(self, done: float) -> None:
         """Show the final progress and close the bar (the master writes the last rows).
 
@@ -154,6 +196,12 @@ class Housekeeping:
         if self.bar is not None:
             self.bar.update(done - self.shown)
             self.bar.close()
+        if self.pace is not None and self.lag_max > REAL_TIME_SLACK:
+            log.warning(
+                "real time: the largest lag behind the wall clock was %.3g s (at t=%.12g)",
+                self.lag_max,
+                self.lag_time,
+            )
 
 
 class Algorithm:
@@ -190,6 +238,7 @@ def step_groups(
     no_set_prior: int = fmi2True,
     step: bool = True,
     inputs: bool = True,
+    ends: bool = False,
 ) -> HotCalls | None:
     """One macro step from ``t``: per group, set every input, step every one, read every one.
 
@@ -207,11 +256,15 @@ def step_groups(
         step: False: only set the inputs and read the outputs at ``t`` (no ``fmi2DoStep``),
             as at initialization or to evaluate direct feedthrough again.
         inputs: False: set no inputs (only step and read).
+        ends: accept an FMU's request to end the run (a discard with ``fmi2Terminated``):
+            the step is completed for the others and that instance is returned at the end.
 
     Returns:
-        The instance whose ``fmi2DoStep`` returned discard (None if none did); other statuses
-        above warning raise through :meth:`Instance.check`.
+        The instance whose ``fmi2DoStep`` returned discard, at once (None if none did); with
+        ``ends``, an instance that asked to end the run (its ``terminated_at`` set), after the
+        step. Other statuses above warning raise through :meth:`Instance.check`.
     """
+    ended = None
     for group in groups:
         for (inst, c, sr, ivr, nin, ibuf, copies, sources, gin,
              _ds, _hh, _gr, _ovr, _nout, _obuf, _cvr, _cn, _gout) in group:  # fmt: skip
@@ -239,6 +292,9 @@ def step_groups(
                 status = hot[9](hot[1], t, hot[10] or h, no_set_prior)  # do_step(c, t, h, flag)
                 if status:
                     if status == DISCARD:
+                        if ends and hot.instance.accept_termination(t):
+                            ended = hot
+                            continue
                         return hot
                     hot.instance.check(status, "fmi2DoStep", t)
         for (inst, c, _sr, _ivr, _nin, _ibuf, _copies, _sources, _gin,
@@ -251,7 +307,7 @@ def step_groups(
                     inst.check(status, "fmi2GetReal", t)
             if gout:
                 inst.read_generic_outputs(t)
-    return None
+    return ended
 
 
 def exchange(hot: HotCalls, t: float, state_c: Any, full: bool = True, inputs: bool = True) -> None:
@@ -322,6 +378,7 @@ class FixedStep(Algorithm):
         state_c = ctx.state_c
         record = ctx.record
         next_record = min(every, n_steps)
+        stop_after = n_steps  # earlier when an FMU asks to end the run
         chores = Housekeeping(ctx, n_steps, "step", "co-simulation")
         busy = chores.active
         n1 = 0
@@ -335,17 +392,53 @@ class FixedStep(Algorithm):
                     groups = self.groups(
                         [hot for hot, m in zip(hots, multiples, strict=True) if n % m == 0]
                     )
-                bad = step_groups(groups, t, state_c, recording)
+                bad = step_groups(groups, t, state_c, recording, ends=True)
                 if bad is not None:
-                    bad.instance.check(DISCARD, "fmi2DoStep", t)
+                    if bad.instance.terminated_at is None:
+                        bad.instance.check(DISCARD, "fmi2DoStep", t)  # raises FMUError
+                    stop_after = _stop_step(ctx, bad.instance, n, stop_after)
+                    if stop_after == n:  # inside this step: no later common point
+                        _last_row(ctx, bad.instance, hots)
+                        break
+                    if stop_after == n + 1 and not recording:  # the last row: read it all
+                        for hot in hots:
+                            exchange(hot, t, state_c, full=True, inputs=False)
+                        recording = True
+                    next_record = min(next_record, stop_after)
                 n1 = n + 1
                 if recording:
                     record(t0 + n1 * h)
-                    next_record = n1 + every if n1 + every <= n_steps else n_steps
+                    next_record = n1 + every if n1 + every <= stop_after else stop_after
                 if busy:
-                    chores.tick(n1)
+                    chores.tick(n1, t0 + n1 * h)
+                if n1 >= stop_after:
+                    break
         finally:
             chores.close(n1)  # n1: the last macro step completed
+
+
+def _stop_step(ctx: RunContext, instance: Instance, n: int, stop_after: int) -> int:
+    """The macro step after which the run ends, for ``instance``'s request during step ``n``.
+
+    Its time t_s lies in ``[t_n, t_n + m h]``: the last grid point ``<= t_s`` (``n`` when t_s
+    is inside step n), never past an earlier request or the stop.
+    """
+    assert instance.terminated_at is not None
+    steps = (instance.terminated_at - ctx.start_time) / ctx.base_step
+    n_end = round(steps)
+    if abs(steps - n_end) > 1e-9 * max(1.0, abs(steps)):
+        n_end = math.floor(steps)
+    return max(n, min(stop_after, n_end))
+
+
+def _last_row(ctx: RunContext, instance: Instance, hots: Sequence[HotCalls]) -> None:
+    """A request to end inside a step: a last row at t_s for a lone instance (see the module)."""
+    t_s = instance.terminated_at
+    rows, count = ctx.recorder.rows, ctx.recorder.count
+    last = float(rows[count - 1, 0])
+    if len(hots) == 1 and t_s is not None and t_s > last + 1e-9 * max(1.0, abs(last)):
+        exchange(hots[0], t_s, ctx.state_c, full=True, inputs=False)
+        ctx.record(t_s)
 
 
 def algorithm_named(name: str) -> Algorithm:

@@ -134,7 +134,9 @@ def _supervise(
     outcome = _read_outcome(outcome_file)
     if outcome is not None and not timed_out:
         if outcome["status"] == "ok":
-            return Result(outcome["data"])
+            sim.termination = outcome.get("termination")  # an FMU's request to end, if any
+            columns = outcome.get("columns", {})
+            return Result(outcome["data"], termination=sim.termination, **columns)
         exc = _rebuild_exception(outcome)
         if isinstance(exc, WmrCosimError):
             partial = outcome.get("partial")
@@ -331,7 +333,15 @@ def _child_main(argv: list[str]) -> int:
             },
         )
         return 2 if isinstance(exc, WmrCosimError) else 1
-    _write_outcome(outcome_file, {"status": "ok", "data": result.data})
+    _write_outcome(
+        outcome_file,
+        {
+            "status": "ok",
+            "data": result.data,
+            "termination": sim.termination,
+            "columns": {"units": result.units, "integer_names": sorted(result.integer_names)},
+        },
+    )
     return 0
 
 

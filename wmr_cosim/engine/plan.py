@@ -127,6 +127,8 @@ class Plan:
     record_names: list[str]
     record_slots: np.ndarray
     n_slots: int
+    record_units: dict[str, str | None] = field(default_factory=dict)  # "time" included
+    integer_names: list[str] = field(default_factory=list)  # Integer/Boolean/Enumeration
 
     @property
     def n_rows(self) -> int:
@@ -288,6 +290,11 @@ def make_plan(
             [0] + [slots[(ip.name, v.name)] for ip, v in recorded], dtype=np.intp
         ),
         n_slots=next_slot,
+        record_units={
+            "time": "s",
+            **{f"{ip.name}.{v.name}": unit_of(v) for ip, v in recorded},
+        },
+        integer_names=[f"{ip.name}.{v.name}" for ip, v in recorded if v.type != "Real"],
     )
 
 

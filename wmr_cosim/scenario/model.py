@@ -161,6 +161,7 @@ class Scenario:
         rebuild: bool = True,
         algorithm: str | None = None,
         base_step: float | None = None,
+        real_time: float | None = None,
     ):
         """Build the :class:`~wmr_cosim.engine.master.CoSimulation` for this scenario.
 
@@ -174,6 +175,8 @@ class Scenario:
             algorithm: ``"gauss-seidel"``, ``"jacobi"`` or ``"adaptive"`` instead of the
                 scenario's (None: the scenario's).
             base_step: base step [s] instead of the scenario's (None: the scenario's).
+            real_time: pace the run at this many simulated seconds per wall-clock second
+                (None: as fast as possible); not with the adaptive algorithm.
         """
         from wmr_cosim.engine.master import Connection, CoSimulation, InstanceSpec
 
@@ -194,6 +197,12 @@ class Scenario:
         if (algorithm or self.algorithm) == "adaptive":
             from wmr_cosim.engine.adaptive import AdaptiveCoSimulation, AdaptiveSettings
 
+            if real_time is not None:
+                raise ScenarioError(
+                    "real-time pacing runs with the gauss-seidel and jacobi algorithms, "
+                    "not with adaptive",
+                    field="algorithm",
+                )
             make = AdaptiveCoSimulation
             settings = self.adaptive or AdaptiveSettings()
             # the nominal table uses scenario names, the master the FMU's
@@ -213,4 +222,5 @@ class Scenario:
             progress=progress,
             fmu_logging=fmu_logging,
             **extra,
+            **({"real_time": real_time} if real_time is not None else {}),
         )
