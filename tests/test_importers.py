@@ -42,7 +42,7 @@ import pytest
 from wmr_cosim.build import hostenv
 from wmr_cosim.cli import main as cli_main
 from wmr_cosim.engine.results import Result
-from wmr_cosim.engine.sources import Constant, Step
+from wmr_cosim.engine.sources import Constant
 from wmr_cosim.scenario import InstanceConfig, Scenario, load_scenario
 from wmr_cosim.scenario.importer_recipes import fmpy_parameter_set, write_host_config
 from wmr_cosim.scenario.ssp import export_ssp, load_ssp
