@@ -167,8 +167,7 @@ def write_host_config(scenario: Any, folder: str | Path) -> tuple[Path, list[str
         vr = refs[inst][var].valueReference
         if isinstance(source, Step):
             lines.append(
-                f"stepsource {index[inst]} {vr} {source.time!r} {source.before!r} "
-                f"{source.after!r}"
+                f"stepsource {index[inst]} {vr} {source.time!r} {source.before!r} {source.after!r}"
             )
         else:
             lines.append(f"const {index[inst]} {vr} {source.value!r}")
