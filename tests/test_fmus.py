@@ -540,7 +540,10 @@ def dependencies(fmus, descriptions, tmp_path_factory):
         md = descriptions[name]
         inputs = {v.name for v in md.modelVariables if v.causality == "input"}
         declared = {
-            o.variable.name: inputs if o.dependencies is None else {d.name for d in o.dependencies}
+            # direct feedthrough from inputs (a Model Exchange FMU also lists the states)
+            o.variable.name: inputs
+            if o.dependencies is None
+            else {d.name for d in o.dependencies} & inputs
             for o in md.outputs
         }
         observed = {o: set() for o in declared}

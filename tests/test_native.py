@@ -98,8 +98,11 @@ def test_fmi2_model_description_is_the_python_editions(model_name, native_fmus, 
         assert ours.modelExchange is not None and len(ours.derivatives) == 11
     else:
         assert len(extra) == 1 and ours.modelExchange is None
-    # the same output dependencies, units, default experiment and capability flags
-    deps = {u.variable.name: sorted(d.name for d in u.dependencies) for u in ours.outputs}
+    # the same output dependencies on inputs (the plant's also list the states it depends on,
+    # for Model Exchange), units, default experiment and capability flags
+    inputs = {v.name for v in theirs if v.causality == "input"}
+    deps = {u.variable.name: sorted(d.name for d in u.dependencies if d.name in inputs)
+            for u in ours.outputs}  # fmt: skip
     assert deps == {u.variable.name: sorted(d.name for d in u.dependencies) for u in python.outputs}
     assert {u.name for u in python.unitDefinitions} <= {u.name for u in ours.unitDefinitions}
     for attr in ("startTime", "stopTime", "stepSize"):

@@ -379,13 +379,15 @@ def model_description_fmi2(model_name: str, token: str, sources: Iterable[str]) 
             if value is not None:
                 typed[bound] = _number(value, v.kind == "Integer")
         ET.SubElement(sv, v.kind, typed)
+    # Model Exchange: the outputs depend on the states too (knowns of ME; a co-simulation
+    # importer reads only the inputs among them, which are the Port table's)
+    probed = model_exchange_dependencies(model_name)
     ms = ET.SubElement(root, "ModelStructure")
     outputs = ET.SubElement(ms, "Outputs")
     for v in vs:
         if v.causality == "output":
-            ET.SubElement(outputs, "Unknown", _dependencies(v, index))
+            ET.SubElement(outputs, "Unknown", _dependencies(v, index, probed=probed))
     if spec.states:
-        probed = model_exchange_dependencies(model_name) or {}
         derivatives = ET.SubElement(ms, "Derivatives")
         for v in vs:
             if v.derivative_of:
