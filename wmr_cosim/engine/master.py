@@ -53,7 +53,7 @@ from wmr_cosim.engine.instance import (
     format_time,
     guard_pythonfmu_module,
 )
-from wmr_cosim.engine.model_description import other_platform_binary
+from wmr_cosim.engine.model_description import unused_at_run_time
 from wmr_cosim.engine.options import FIXED_STEP_ALGORITHMS, FMU_LOGGING
 from wmr_cosim.engine.plan import (
     Connection,
@@ -336,7 +336,7 @@ class CoSimulation:
             if path not in unzipped:
                 target = tmp / f"{k}_{ip.name}"
                 try:
-                    unzipped[path] = safe_extract(path, target, skip=other_platform_binary)
+                    unzipped[path] = safe_extract(path, target, skip=unused_at_run_time)
                 except ArchiveError as exc:
                     raise FMULoadError(
                         f"cannot extract the FMU: {exc.reason}", path=ip.spec.fmu

@@ -36,6 +36,16 @@ def other_platform_binary(name: str) -> bool:
     return len(parts) > 2 and parts[0] == "binaries" and parts[1] != fmpy.platform
 
 
+def unused_at_run_time(name: str) -> bool:
+    """An FMU entry a run never reads: another platform's binary, the sources, documentation.
+
+    Not extracting them saves writing and removing them for every run (a source FMU's
+    ``sources/`` holds the FMI headers too).
+    """
+    top = name.split("/", 1)[0]
+    return top in ("sources", "documentation") or other_platform_binary(name)
+
+
 def read_model_description(path: Path, instance: str) -> Any:
     """The model description of the FMU of ``instance``, checked and cached per process.
 
