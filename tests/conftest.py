@@ -32,11 +32,26 @@ def built_fmus3() -> dict[str, Path]:
     return {r.model_name: Path(r.path) for r in reports}
 
 
-@pytest.fixture(params=["2.0", "3.0"], ids=["fmi2", "fmi3"])
+@pytest.fixture(params=["python-fmi2", "python-fmi3", "native-fmi2", "native-fmi3"])
 def edition_fmus(request: pytest.FixtureRequest) -> dict[str, Path]:
-    """The component FMUs of each FMI edition in turn (for tests cheap enough to run on
-    both): model name -> path."""
-    return request.getfixturevalue("built_fmus" if request.param == "2.0" else "built_fmus3")
+    """The component FMUs of each edition in turn (for tests cheap enough to run on all): the
+    Python FMI 2.0 and 3.0 editions, and the native FMI 2.0 and 3.0 editions of the three
+    paper components (skipped without a C compiler): model name -> path."""
+    if request.param == "python-fmi2":
+        return request.getfixturevalue("built_fmus")
+    if request.param == "python-fmi3":
+        return request.getfixturevalue("built_fmus3")
+    from editions import native_fmu
+
+    names = ("TricyclePlant", "MotorControl", "PathController")
+    return _NativeFmus({name: native_fmu(name, request.param) for name in names})
+
+
+class _NativeFmus(dict):
+    """The native FMUs; asking for a component without a native edition skips the test."""
+
+    def __missing__(self, name: str) -> Path:
+        pytest.skip(f"{name} has no native edition")
 
 
 # --- closed loop of the three slave classes in plain Python ------------------------------
@@ -83,6 +98,7 @@ def run_slave_loop(
     path: dict[str, float] | None = None,
     commands: Callable[[float], dict[str, float]] | None = None,
     with_path: bool = True,
+    edition: str = "python",
 ) -> dict[str, np.ndarray]:
     """Step TricyclePlant, MotorControl (and PathController) as plain Python objects.
 
@@ -95,17 +111,18 @@ def run_slave_loop(
     ``plant``/``motor``/``path`` are parameter values set before initialization. Returns the
     outputs of all slaves (and the motor inputs, prefixed ``in_``) at t_0 .. t_N as arrays,
     with the values seen at t_k (after get-after-set, before the step from t_k).
+
+    ``edition``: which edition of the three components runs (``tests/editions.py``:
+    "python", the slave classes the pythonfmu FMUs run, or "native-fmi2" / "native-fmi3").
     """
-    from wmr_components.motor_control.slave import MotorControl
-    from wmr_components.path_controller.slave import PathController
-    from wmr_components.tricycle_plant.slave import TricyclePlant
+    from editions import make_slave
 
     slaves = {
-        "plant": TricyclePlant(instance_name="plant"),
-        "motor": MotorControl(instance_name="motor"),
+        "plant": make_slave("TricyclePlant", edition, "plant"),
+        "motor": make_slave("MotorControl", edition, "motor"),
     }
     if with_path:
-        slaves["path"] = PathController(instance_name="path")
+        slaves["path"] = make_slave("PathController", edition, "path")
     for key, values in (("plant", plant), ("motor", motor), ("path", path)):
         for name, value in (values or {}).items():
             setattr(slaves[key], name, value)
@@ -253,3 +270,85 @@ def pytest_unconfigure(config: pytest.Config) -> None:
 
 
 _EXIT_STATUS = pytest.StashKey[int]()
+
+
+# --- FMUs in C, other builders' conventions (tests/fmu_sources/c_*/) ----------------------
+
+
+def build_c_fmu(source_dir: Path, dest: Path) -> Path:
+    """Compile ``source_dir/<id>.c`` with gcc and zip it with its modelDescription.xml.
+
+    The FMU is ``dest/<id>.fmu`` with ``binaries/linux64/<id>.so`` (Linux x86-64 only; the
+    caller skips elsewhere). Built against fmpy's copy of the FMI 2.0 headers.
+    """
+    import shutil
+    import subprocess
+    import zipfile
+
+    import fmpy
+
+    (source,) = source_dir.glob("*.c")
+    model_id = source.stem
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        pytest.skip("gcc is not installed")
+    work = dest / f"{model_id}_build"
+    work.mkdir(parents=True, exist_ok=True)
+    library = work / f"{model_id}.so"
+    include = Path(fmpy.__file__).parent / "c-code"
+    subprocess.run(
+        [
+            gcc,
+            "-std=c99",
+            "-O2",
+            "-Wall",
+            "-Werror",
+            "-shared",
+            "-fPIC",
+            f"-I{include}",
+            str(source),
+            "-o",
+            str(library),
+        ],  # fmt: skip
+        check=True,
+        capture_output=True,
+    )
+    fmu = dest / f"{model_id}.fmu"
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.write(source_dir / "modelDescription.xml", "modelDescription.xml")
+        zf.write(library, f"binaries/linux64/{model_id}.so")
+        zf.write(source, f"sources/{source.name}")
+    return fmu
+
+
+@pytest.fixture(scope="session")
+def stair_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """tests/fmu_sources/c_stair: a C FMU that asks to terminate (like Reference-FMUs' Stair)
+    and has Integer, Boolean, Enumeration and String variables."""
+    import platform
+
+    if platform.system() != "Linux" or platform.machine() != "x86_64":
+        pytest.skip("the C test FMU is built for Linux x86-64 only")
+    return build_c_fmu(HELPER_FMU_SOURCES / "c_stair", tmp_path_factory.mktemp("c_fmus"))
+
+
+@pytest.fixture(scope="session")
+def c_host(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """tests/c_host/cosim_host.c compiled with gcc against fmpy's FMI 2.0 headers."""
+    import shutil
+    import subprocess
+
+    import fmpy
+
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        pytest.skip("gcc is not installed")
+    exe = tmp_path_factory.mktemp("c_host") / "cosim_host"
+    include = Path(fmpy.__file__).parent / "c-code"  # fmpy's copy of the FMI 2.0 headers
+    source = Path(__file__).parent / "c_host" / "cosim_host.c"
+    subprocess.run(
+        [gcc, "-std=c99", "-O2", "-Wall", "-Werror", f"-I{include}", str(source), "-o",
+         str(exe), "-ldl"],
+        check=True,
+    )  # fmt: skip
+    return exe

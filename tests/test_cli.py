@@ -34,7 +34,9 @@ def test_run_writes_results_plots_and_summary(tmp_path):
     assert result["time"][-1] == 0.3
     assert (tmp_path / "paper_fig3_velocity_loop.png").stat().st_size > 10_000
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["real_time_factor"] > 0
+    assert "peak_abs_alpha" in summary and "wall_time_s" not in summary  # results only
+    timing = json.loads((tmp_path / "timing.json").read_text())
+    assert timing["real_time_factor"] > 0 and timing["wall_time_s"] > 0
 
 
 def test_default_run_is_fig4_and_set_overrides_apply(tmp_path):
@@ -78,12 +80,15 @@ def test_info_shows_execution_order():
 
 def test_validate_is_clean():
     from wmr_cosim.build import COMPONENTS
+    from wmr_cosim.build.native import NATIVE_SPECS, find_compiler
 
     proc = cli("validate")
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    # every component in both editions (FMI 2.0 and FMI 3.0)
-    assert proc.stdout.count("no problems found") == 2 * len(COMPONENTS) >= 6
-    assert proc.stdout.count("/fmi3/") == len(COMPONENTS)
+    # every component in both Python editions (FMI 2.0 and FMI 3.0), and the native FMI 2.0
+    # and 3.0 editions of the three paper components where a C compiler is found
+    native = len(NATIVE_SPECS) if find_compiler() else 0
+    assert proc.stdout.count("no problems found") == 2 * len(COMPONENTS) + 2 * native >= 6
+    assert proc.stdout.count("/fmi3/") == len(COMPONENTS) + native
 
 
 def test_monolithic_run(tmp_path):

@@ -50,6 +50,7 @@ fmu_log = logging.getLogger("wmr_cosim.fmu")
 
 _STATUS_LABELS = ("ok", "warning", "discard", "error", "fatal", "pending")
 OK, WARNING, DISCARD, ERROR = 0, 1, 2, 3  # fmi2Status values
+FMI2_LAST_SUCCESSFUL_TIME, FMI2_TERMINATED = 2, 3  # fmi2StatusKind values
 # Python logging level for each FMI status (OK messages become INFO or DEBUG, see fmu_logging).
 _STATUS_LEVELS = (
     logging.INFO,
@@ -219,6 +220,7 @@ class Instance:
         self.fn: dict[str, Callable[..., int]] = {}
         self.sink_id = 0
         self.warnings: dict[str, int] = {}  # FMI call -> number of fmi2Warning statuses
+        self.terminated_at: float | None = None  # fmi2LastSuccessfulTime of a request to end
         self.callbacks: fmi2CallbackFunctions | None = None
         # buffers, made by allocate(); the output buffers are views into the value array
         self.state_c: Any = None
@@ -270,6 +272,8 @@ class Instance:
             "fmi2SetBoolean",
             "fmi2GetBoolean",
             "fmi2SetString",
+            "fmi2GetBooleanStatus",
+            "fmi2GetRealStatus",
         ):
             self.fn[name] = raw_function(self.fmu, name)
         self.logging_on = fmu_logging != "off"
@@ -447,6 +451,40 @@ class Instance:
         if status == DISCARD and call == "fmi2DoStep":
             what += " (the FMU discarded the step; the master does not retry with a smaller one)"
         raise self.error(what, call, t, status=label)
+
+    def accept_termination(self, t: float) -> bool:
+        """After fmi2Discard from ``fmi2DoStep(t, h)``: is it the FMU's request to end the run?
+
+        True when ``fmi2GetBooleanStatus(fmi2Terminated)`` answers OK and true and
+        ``fmi2GetRealStatus(fmi2LastSuccessfulTime)`` a time in ``[t, t + h]`` (FMI 2.0
+        section 4.2.3); that time is then :attr:`terminated_at`. False for any other discard.
+        """
+        if self.terminated_at is not None:
+            return False  # asked once already: another discard is a failure
+        flag = fmi2Boolean(fmi2False)
+        status = self.fn["fmi2GetBooleanStatus"](
+            self.component, FMI2_TERMINATED, ctypes.byref(flag)
+        )
+        if status != OK or not flag.value:
+            return False
+        when = fmi2Real(math.nan)
+        status = self.fn["fmi2GetRealStatus"](
+            self.component, FMI2_LAST_SUCCESSFUL_TIME, ctypes.byref(when)
+        )
+        tol = 1e-9 * max(1.0, abs(t) + self.step_size)
+        if status != OK or not t - tol <= when.value <= t + self.step_size + tol:
+            log.warning(
+                "%s: asked to terminate in fmi2DoStep(%s, %s) but reported the last "
+                "successful time %r; treated as a discarded step",
+                self.name,
+                format_time(t),
+                format_time(self.step_size),
+                when.value,
+            )
+            return False
+        self.terminated_at = float(when.value)
+        log.debug("%s asked to end the simulation at t=%s", self.name, format_time(when.value))
+        return True
 
     def call(self, name: str, t: float, *args: Any) -> None:
         self.check(self.fn[name](self.component, *args), name, t)

@@ -12,21 +12,29 @@ outputs again. That state is the first recorded row. The macro steps are the alg
 (:mod:`wmr_cosim.engine.algorithms`).
 
 Status handling: ``fmi2Warning`` is logged and the run goes on. ``fmi2Discard`` from
-``fmi2DoStep`` stops a fixed-step run with :class:`FMUError` (there is no retry with a smaller
-step). ``fmi2Error`` and ``fmi2Fatal`` stop the run with :class:`FMUError` naming the instance,
-the time, the call and the FMU's last log messages; that instance is never called again (a
-pythonfmu instance crashes the process on a call after a fatal status), the others are
-terminated and freed. A NaN or infinite value is never passed to an FMU input. After any
-failure the rows recorded so far are on the exception as ``err.result`` and in ``output_csv``.
+``fmi2DoStep`` with ``fmi2Terminated`` true is the FMU's request to end the simulation (FMI 2.0
+section 4.2.3; Reference-FMUs' Stair does it, and a pythonfmu slave whose ``do_step`` returns
+False): a fixed-step run ends normally at the FMU's ``fmi2LastSuccessfulTime``
+(:mod:`wmr_cosim.engine.algorithms` says where the last row is), with every row up to it, and
+:attr:`CoSimulation.termination` (and ``result.termination``) says so. Any other
+``fmi2Discard`` from ``fmi2DoStep`` stops a fixed-step run with :class:`FMUError` (there is no
+retry with a smaller step). ``fmi2Error`` and ``fmi2Fatal`` stop the run with
+:class:`FMUError` naming the instance, the time, the call and the FMU's last log messages;
+that instance is never called again (a pythonfmu instance crashes the process on a call after
+a fatal status), the others are terminated and freed. A NaN or infinite value is never
+passed to an FMU input. After any failure the rows recorded so far are on the exception as
+``err.result`` and in ``output_csv``.
 """
 
 from __future__ import annotations
 
 import ctypes
 import logging
+import math
 import shutil
 import tempfile
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -45,7 +53,7 @@ from wmr_cosim.engine.instance import (
     format_time,
     guard_pythonfmu_module,
 )
-from wmr_cosim.engine.model_description import other_platform_binary
+from wmr_cosim.engine.model_description import unused_at_run_time
 from wmr_cosim.engine.options import FIXED_STEP_ALGORITHMS, FMU_LOGGING
 from wmr_cosim.engine.plan import (
     Connection,
@@ -63,10 +71,39 @@ __all__ = [
     "CoSimulation",
     "Connection",
     "InstanceSpec",
+    "Termination",
     "guard_pythonfmu_module",
 ]
 
 log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Termination:
+    """An FMU asked to end the run (fmi2Discard from fmi2DoStep with fmi2Terminated true).
+
+    Attributes:
+        instance: the instance that asked.
+        requested_time: its ``fmi2LastSuccessfulTime`` [s], where it stopped.
+        end_time: time of the run's last recorded row [s] (``requested_time`` unless that
+            fell inside a communication step of several instances).
+    """
+
+    instance: str
+    requested_time: float
+    end_time: float
+
+    def __str__(self) -> str:
+        text = (
+            f"instance '{self.instance}' asked to end the simulation at "
+            f"t={format_time(self.requested_time)}"
+        )
+        if not math.isclose(self.end_time, self.requested_time, rel_tol=1e-9, abs_tol=1e-12):
+            text += (
+                f"; that is inside a communication step, so the run ends at the last common "
+                f"point t={format_time(self.end_time)}"
+            )
+        return text
 
 
 class CoSimulation:
@@ -91,6 +128,7 @@ class CoSimulation:
         output_csv: str | Path | None = None,
         progress: bool = False,
         fmu_logging: str = "warning",
+        real_time: float | None = None,
     ):
         """Describe a co-simulation; nothing is loaded until :meth:`check` or :meth:`run`.
 
@@ -115,6 +153,9 @@ class CoSimulation:
                 ``"wmr_cosim.fmu"``: ``"off"`` (FMU logging switched off entirely, so an
                 FMUError cannot quote the FMU), ``"error"``, ``"warning"``, ``"info"`` or
                 ``"debug"``.
+            real_time: pace the run against the wall clock: this many simulated seconds per
+                wall-clock second (1.0: real time; None: as fast as possible); a warning says
+                when the run falls behind by more than 0.05 s, and by how much at most.
         """
         self.instances = list(instances)
         self.connections = list(connections)
@@ -128,6 +169,13 @@ class CoSimulation:
         self.output_csv = None if output_csv is None else Path(output_csv)
         self.progress = progress
         self.fmu_logging = fmu_logging
+        if real_time is not None and not (math.isfinite(real_time) and real_time > 0):
+            raise SetupError(
+                f"expected a positive factor (simulated s per wall-clock s), got {real_time!r}",
+                field="real_time",
+            )
+        self.real_time = real_time
+        self.termination: Termination | None = None  # set by run() when an FMU ended it
         self._tmpdirs: list[Path] = []
 
     # -- context management -----------------------------------------------------------------
@@ -201,14 +249,16 @@ class CoSimulation:
         ``err.result``, and ``output_csv`` (if given) holds them too.
         """
         plan, algorithm = self._plan()
-        recorder = Recorder(plan.record_names, plan.n_rows)
+        self.termination = None
+        columns = {"units": plan.record_units, "integer_names": plan.integer_names}
+        recorder = Recorder(plan.record_names, plan.n_rows, **columns)
         tmp = Path(tempfile.mkdtemp(prefix="wmr_cosim_"))
         self._tmpdirs.append(tmp)
         slaves: list[Instance] = []
         writer: RowWriter | None = None
         try:
             if self.output_csv is not None:
-                writer = RowWriter(self.output_csv, plan.record_names)
+                writer = RowWriter(self.output_csv, plan.record_names, **columns)
             self._instantiate(plan, tmp, slaves)  # fills slaves as it goes, for cleanup
             state = self._initialize(plan, slaves, recorder)
             by_name = {s.name: s for s in slaves}
@@ -223,9 +273,11 @@ class CoSimulation:
                     start_time=self.start_time,
                     base_step=self.base_step,
                     progress=self.progress,
+                    real_time=self.real_time,
                 )
             )
-            t_end = self.start_time + plan.n_steps * self.base_step
+            t_end = float(recorder.rows[recorder.count - 1, 0])  # earlier if an FMU ended it
+            self.termination = _termination(slaves, t_end)
             errors = [e for e in (s.shutdown(t_end) for s in slaves) if e is not None]
             if errors:
                 raise errors[0]
@@ -241,7 +293,9 @@ class CoSimulation:
         if writer is not None:
             writer.write(recorder.rows[writer.rows_written : recorder.count])
             writer.close()
-        return recorder.result()
+        result = recorder.result()
+        result.termination = self.termination
+        return result
 
     def _abort(
         self,
@@ -288,7 +342,7 @@ class CoSimulation:
             if path not in unzipped:
                 target = tmp / f"{k}_{ip.name}"
                 try:
-                    unzipped[path] = safe_extract(path, target, skip=other_platform_binary)
+                    unzipped[path] = safe_extract(path, target, skip=unused_at_run_time)
                 except ArchiveError as exc:
                     raise FMULoadError(
                         f"cannot extract the FMU: {exc.reason}", path=ip.spec.fmu
@@ -332,3 +386,15 @@ class CoSimulation:
         np.take(state, plan.record_slots, out=recorder.rows[0], mode="clip")
         recorder.count = 1
         return state
+
+
+def _termination(slaves: Sequence[Instance], t_end: float) -> Termination | None:
+    """The first request to end the run, if an instance made one (logged at INFO)."""
+    asked = [s for s in slaves if s.terminated_at is not None]
+    if not asked:
+        return None
+    first = min(asked, key=lambda s: s.terminated_at or 0.0)
+    assert first.terminated_at is not None
+    termination = Termination(first.name, first.terminated_at, t_end)
+    log.info("%s", termination)
+    return termination

@@ -132,6 +132,8 @@ class Plan:
     # the algebraic loops a loop solver handles (allow_loops): per loop, the sorted
     # "instance.variable" names of its strongly connected part (graph.algebraic_loops)
     loops: list[list[str]] = field(default_factory=list)
+    record_units: dict[str, str | None] = field(default_factory=dict)  # "time" included
+    integer_names: list[str] = field(default_factory=list)  # Integer/Boolean/Enumeration
 
     @property
     def n_rows(self) -> int:
@@ -302,6 +304,11 @@ def make_plan(
         n_slots=next_slot,
         edges=edges,
         loops=loops,
+        record_units={
+            "time": "s",
+            **{f"{ip.name}.{v.name}": unit_of(v) for ip, v in recorded},
+        },
+        integer_names=[f"{ip.name}.{v.name}" for ip, v in recorded if v.type != "Real"],
     )
 
 

@@ -39,24 +39,31 @@ __all__ = [
 
 
 def default_scenario() -> Path:
-    """``scenarios/paper_fig4.toml`` of the source checkout (the main job)."""
-    from wmr_cosim.build import COMPONENTS_DIR
+    """``paper_fig4.toml`` of the shipped scenarios (the main job).
 
-    return COMPONENTS_DIR.parent / "scenarios" / "paper_fig4.toml"
+    The checkout's ``scenarios/``, or in a regular install the same files shipped as
+    package data (:mod:`wmr_cosim.scenario.bundled`).
+    """
+    from wmr_cosim.scenario.bundled import default_scenario as shipped
+
+    return shipped()
 
 
 def load(path: str | Path) -> Scenario:
-    """Load a scenario from a TOML file or an SSP 1.0 archive/``.ssd``, by its suffix.
+    """Load a scenario from a TOML file, an SSP 1.0 archive/``.ssd`` or one FMU, by its suffix.
 
     The one loader of the package: every command and API call that takes a scenario file
-    comes here.
+    comes here. A ``.fmu`` is run alone with its default experiment
+    (:mod:`wmr_cosim.scenario.fmu`), as ``fmpy simulate`` and ``cosim run`` do.
 
     Args:
-        path: a ``.toml`` scenario, an ``.ssp`` archive or an ``.ssd`` file.
+        path: a ``.toml`` scenario, an ``.ssp`` archive, an ``.ssd`` file or an ``.fmu``.
 
     Raises:
         ScenarioError: the file cannot be read or is not a valid scenario (the message names
-            the file and the field), or its suffix is none of ``.toml``, ``.ssp``, ``.ssd``.
+            the file and the field), or its suffix is none of ``.toml``, ``.ssp``, ``.ssd``,
+            ``.fmu``.
+        FMULoadError: a ``.fmu`` that is not a readable FMU.
     """
     path = Path(path)
     suffix = path.suffix.lower()
@@ -66,8 +73,12 @@ def load(path: str | Path) -> Scenario:
         from wmr_cosim.scenario.ssp import load_ssp
 
         return load_ssp(path)
+    if suffix == ".fmu":
+        from wmr_cosim.scenario.fmu import fmu_scenario
+
+        return fmu_scenario(path)
     raise ScenarioError(
         f"unknown scenario file type {path.suffix or '(no suffix)'!r}; expected a .toml "
-        "scenario or an SSP file (.ssp, .ssd)",
+        "scenario, an SSP file (.ssp, .ssd) or an FMU (.fmu)",
         file=path,
     )

@@ -709,6 +709,23 @@ class _Loader:
                 sources[s.get("target")] = table
             if sources:
                 data["sources"] = sources
+            adaptive = wmr.find(f"{{{WMR_NS}}}Adaptive")
+            if adaptive is not None:
+                try:
+                    head["adaptive"] = json.loads(adaptive.text or "")
+                except ValueError as err:
+                    raise self.error(
+                        f"not a JSON table: {err}", "wmr-cosim annotation, Adaptive"
+                    ) from None
+            for f in wmr.findall(f"{{{WMR_NS}}}File"):
+                inst, _, var = (f.get("parameter") or "").partition(".")
+                entry = f.get("source") or ""
+                where = f"wmr-cosim annotation, file for {f.get('parameter')}"
+                if inst not in instances or not var:
+                    raise self.error("no such instance parameter", where)
+                if not entry.startswith("resources/") or not self.package.exists(entry):
+                    raise self.error(f"{entry!r} is not a file in the archive", where)
+                instances[inst]["parameters"][var] = str(self.package.extract(entry, self.dest))
         return parse_scenario(data, self.path)
 
 
