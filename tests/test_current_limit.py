@@ -143,3 +143,11 @@ def test_info_lists_the_loop_and_its_solver(built_fmus, capsys):
     assert "loops ([scenario.loops] solver newton" in text
     assert "loop 1 (plant, amp): algebraic loop" in text
     assert "solved at each communication point by newton" in text
+
+
+def test_ssp_export_carries_the_loop_settings(built_fmus, tmp_path):
+    from wmr_cosim.scenario.ssp import export_ssp
+
+    s = load(SCENARIO)
+    back = load(export_ssp(s, tmp_path / "current_limit.ssp"))
+    assert back.loops == s.loops and back.loops.solver == "newton"

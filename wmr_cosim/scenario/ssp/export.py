@@ -5,7 +5,7 @@ connector unless connected (fmpy's ``simulate_ssp`` refuses them), Enumeration c
 with their type and ``ssv:Enumeration`` values (or, for libcosim, which aborts on any
 Enumeration, none and ``ssv:Integer``: ``enumerations="integers"``), files named by String
 parameters bundled under ``resources/files/``, an ``ElementGeometry`` for each component, and
-``[scenario.adaptive]`` in our annotation.
+``[scenario.adaptive]`` and ``[scenario.loops]`` in our annotation.
 """
 
 from __future__ import annotations
@@ -482,6 +482,12 @@ def export_ssp(
     if scenario.adaptive is not None:
         adaptive = etree.SubElement(wmr, f"{{{WMR_NS}}}Adaptive")
         adaptive.text = json.dumps(_adaptive_table(scenario.adaptive))
+    if scenario.loops is not None:  # [scenario.loops], every field (all JSON values)
+        loops = etree.SubElement(wmr, f"{{{WMR_NS}}}Loops")
+        loops.text = json.dumps(
+            {f.name: getattr(scenario.loops, f.name) for f in fields(scenario.loops)}
+            | {"nominal": dict(scenario.loops.nominal)}
+        )
     for target, entry in bundled.items():
         etree.SubElement(wmr, f"{{{WMR_NS}}}File", {"parameter": target, "source": entry})
 

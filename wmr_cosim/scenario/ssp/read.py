@@ -717,6 +717,14 @@ class _Loader:
                     raise self.error(
                         f"not a JSON table: {err}", "wmr-cosim annotation, Adaptive"
                     ) from None
+            loops = wmr.find(f"{{{WMR_NS}}}Loops")
+            if loops is not None:
+                try:
+                    head["loops"] = json.loads(loops.text or "")
+                except ValueError as err:
+                    raise self.error(
+                        f"not a JSON table: {err}", "wmr-cosim annotation, Loops"
+                    ) from None
             for f in wmr.findall(f"{{{WMR_NS}}}File"):
                 inst, _, var = (f.get("parameter") or "").partition(".")
                 entry = f.get("source") or ""
