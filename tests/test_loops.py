@@ -436,3 +436,14 @@ def test_loops_with_the_adaptive_algorithm_are_refused(loop_fmus, tmp_path):
 
     with pytest.raises(ScenarioError, match="fixed-step algorithm"):
         load(_loop_scenario(tmp_path, loop_fmus, 'algorithm = "adaptive"'))
+
+
+def test_info_lists_a_refused_loop_and_fails_as_before(loop_fmus, tmp_path, capsys):
+    from wmr_cosim.cli.main import main
+
+    path = _loop_scenario(tmp_path, loop_fmus)
+    path.write_text(path.read_text().replace('solver = "newton"', 'solver = "refuse"'))
+    assert main(["info", str(path)]) == 2
+    captured = capsys.readouterr()
+    assert "algebraic loop a.u -> a.y -> b.u -> b.y refused" in captured.out
+    assert "algebraic loop through direct feedthrough" in captured.err

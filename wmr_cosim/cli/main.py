@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from wmr_cosim.engine.options import ALGORITHMS, FMU_LOGGING
-from wmr_cosim.errors import FMUError, WmrCosimError
+from wmr_cosim.errors import AlgebraicLoopError, FMUError, WmrCosimError
 from wmr_cosim.scenario import default_scenario, load
 
 EXIT_USER_ERROR = 2
@@ -163,9 +163,14 @@ def _cmd_info(args: argparse.Namespace) -> int:
         return 0
     scenario = load(args.scenario or default_scenario())
     sim = scenario.cosimulation()
+    refused: AlgebraicLoopError | None = None
+    order: list[str] = []
     with sim:
-        sim.check()
-        order = sim.execution_order()
+        try:
+            sim.check()
+            order = sim.execution_order()
+        except AlgebraicLoopError as err:  # listed below, then reported as before
+            refused = err
         found = sim.found_loops() if hasattr(sim, "found_loops") else []
     print(f"scenario {scenario.name}: {scenario.description}")
     print(
@@ -183,6 +188,13 @@ def _cmd_info(args: argparse.Namespace) -> int:
         print(f"    {src} -> {dst}")
     for target, source in scenario.sources.items():
         print(f"    {source!r} -> {target}")
+    if refused is not None:
+        print(
+            "  loops (solver 'refuse', the default): algebraic loop "
+            + " -> ".join(refused.loop)
+            + " refused; [scenario.loops] solver = 'newton' or 'fixed-point' solves it"
+        )
+        raise refused
     print(f"  execution order ({scenario.algorithm}): {' -> '.join(order)}")
     if scenario.loops is not None and scenario.loops.active:
         settings = scenario.loops
