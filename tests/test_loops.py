@@ -50,6 +50,7 @@ def loop_fmus(tmp_path_factory) -> dict[str, Path]:
             (SOURCES / "loop_integrator.py").read_text(),
             {"canGetAndSetFMUstate": True},
         ),
+        ("loop_latch", (SOURCES / "loop_latch.py").read_text(), {"canGetAndSetFMUstate": True}),
     ):
         (src / f"{stem}.py").write_text(text)
         jobs.append([str(src / f"{stem}.py"), options])
@@ -143,7 +144,9 @@ def test_linear_loop_has_the_closed_form_fixed_point_at_every_point(loop_fmus, a
         # ~1e-9, so the first Newton step leaves ~1e-9 and a second one reaches 1e-13
         assert max(solves["iterations"]) <= 3
     else:  # contraction factor |a1 a2| = 0.4 per sweep: many iterations
-        assert min(solves["iterations"]) > 5
+        assert min(solves["iterations"][1:]) > 5
+        # at t0 the loop was solved in initialization mode: one evaluation confirms it
+        assert solves["iterations"][0] == 1
 
 
 @pytest.mark.parametrize("settings", [NEWTON, FIXED], ids=["newton", "fixed-point"])
@@ -447,3 +450,27 @@ def test_info_lists_a_refused_loop_and_fails_as_before(loop_fmus, tmp_path, caps
     captured = capsys.readouterr()
     assert "algebraic loop a.u -> a.y -> b.u -> b.y refused" in captured.out
     assert "algebraic loop through direct feedthrough" in captured.err
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_the_loop_is_solved_in_initialization_mode_too(loop_fmus, algorithm):
+    """An FMU that takes its initial state from an input sees the loop's solution.
+
+    latch: y = 0.5 u + 1 and u0 = u when it leaves initialization mode; fn: y = 0.5 u; the
+    loop latch.y -> fn.u, fn.y -> latch.u has the fixed point u = 0.5 (0.5 u + 1) = 2/3.
+    """
+    sim = LoopCoSimulation(
+        [
+            InstanceSpec("latch", loop_fmus["loop_latch"], parameters={"a": 0.5, "b": 1.0}),
+            InstanceSpec("fn", loop_fmus["loop_fn"], parameters={"a": 0.5}),
+        ],
+        [Connection("latch.y", "fn.u"), Connection("fn.y", "latch.u")],
+        loops=NEWTON,
+        stop_time=0.03,
+        base_step=0.01,
+        algorithm=algorithm,
+        record=["latch.u0", "latch.u", "fn.y"],
+    )
+    result = sim.run()
+    np.testing.assert_allclose(result["latch.u"], 2 / 3, rtol=1e-12)
+    np.testing.assert_allclose(result["latch.u0"], 2 / 3, rtol=1e-12)

@@ -223,6 +223,18 @@ class Algorithm:
             plan: the checked plan of the co-simulation.
         """
 
+    def initialize(self, ctx: RunContext) -> None:
+        """Called while every instance is in initialization mode, its parameters set.
+
+        Inputs set and outputs read here take part in the FMUs' initialization (FMI 2.0,
+        section 3.2.3): an algorithm that must make the initial values consistent (an
+        algebraic loop's) does it here. The master propagates all values again when the
+        instances have left initialization mode. The default does nothing.
+
+        Args:
+            ctx: the instances and the value array (``ctx.recorder`` holds no row yet).
+        """
+
     def run(self, ctx: RunContext) -> None:
         """Run every macro step, recording rows into ``ctx.recorder``.
 

@@ -263,6 +263,18 @@ class _LoopRun:
         self.last: np.ndarray | None = None  # the coupled values of the last point solve
 
 
+class _Prepared:
+    """The loops of one run, prepared once (at initialization) for all its solves."""
+
+    def __init__(self, ctx: RunContext, hot_of: dict[str, HotCalls]):
+        self.ctx = ctx
+        self.hot_of = hot_of
+        self.runs: list[_LoopRun] = []
+        self.member_of: dict[str, _LoopRun] = {}
+        self.work = np.zeros_like(ctx.state)  # the inputs a loop evaluation sets (x in its slots)
+        self.work_c = (ctypes.c_double * len(self.work)).from_buffer(self.work)
+
+
 class LoopSolving(Algorithm):
     """Gauss-Seidel or Jacobi with loops solved (module docstring).
 
@@ -286,6 +298,7 @@ class LoopSolving(Algorithm):
         self.settings = settings
         self.loops: list[Loop] = []
         self._log: list[tuple[float, int, int, int, float, int]] = []
+        self._prep: _Prepared | None = None
         self.failures = 0  # solves that went on without converging (on_failure = "warn")
 
     def loop_log(self) -> Result:
@@ -301,9 +314,18 @@ class LoopSolving(Algorithm):
     # -- one solve -----------------------------------------------------------------------------
 
     def _solve(
-        self, run: _LoopRun, t: float, evaluate: Callable[[np.ndarray], np.ndarray], x0: np.ndarray
+        self,
+        run: _LoopRun,
+        t: float,
+        evaluate: Callable[[np.ndarray], np.ndarray],
+        x0: np.ndarray,
+        logged: bool = True,
     ) -> None:
-        """Drive ``G(x) - x`` to the tolerance; the last evaluation is the one kept."""
+        """Drive ``G(x) - x`` to the tolerance; the last evaluation is the one kept.
+
+        ``logged``: write the solve into the loop log (``loops.csv``); the solve made in
+        initialization mode is not, the one at t0 after it is.
+        """
         settings = self.settings
         tol, max_it = settings.tolerance, settings.max_iterations
         nominal = run.nominal
@@ -377,13 +399,15 @@ class LoopSolving(Algorithm):
                     best = (err, x.copy())
         converged = err <= tol
         if not converged:
-            self._log.append((t, run.loop.index, iterations, evaluations, err, 0))
+            if logged:
+                self._log.append((t, run.loop.index, iterations, evaluations, err, 0))
             self._fail(run, t, err, iterations, r, x)
             # on_failure = "warn": go on from the best iterate (evaluated again, so that the
             # values the instances hold are its own, not those of a Jacobian column)
             r, err = residual(best[1])
-            self._log[-1] = (t, run.loop.index, iterations, evaluations, err, 0)
-        else:
+            if logged:
+                self._log[-1] = (t, run.loop.index, iterations, evaluations, err, 0)
+        elif logged:
             self._log.append((t, run.loop.index, iterations, evaluations, err, 1))
 
     def _fail(
@@ -421,11 +445,10 @@ class LoopSolving(Algorithm):
 
     # -- the loop ------------------------------------------------------------------------------
 
-    def run(self, ctx: RunContext) -> None:
-        """Every macro step, with the loops solved (module docstring)."""
+    def _prepare(self, ctx: RunContext) -> _Prepared:
+        """What the solves of this run need: each loop's calls, slots, scales, work arrays."""
         plan = ctx.plan
         ordered = ctx.instances
-        state, state_c = ctx.state, ctx.state_c
         hot_of = {s.name: s.hot for s in ordered}
         slot_of: dict[str, int] = {}
         var_of: dict[str, Any] = {}
@@ -437,8 +460,7 @@ class LoopSolving(Algorithm):
                     var_of[f"{ip.name}.{v.name}"] = v
                     slot += 1
         settle = _settle_instances(plan, self.loops)
-        runs: list[_LoopRun] = []
-        member_of: dict[str, _LoopRun] = {}
+        prep = _Prepared(ctx, hot_of)
         for loop in self.loops:
             hots = [
                 hot_of[n]._replace(conn_vr=hot_of[n].out_vr, n_conn=hot_of[n].n_out)
@@ -449,31 +471,84 @@ class LoopSolving(Algorithm):
                 dtype=float,
             )
             slots = np.array([slot_of[v] for v in loop.variables], dtype=np.intp)
-            runs.append(_LoopRun(loop, hots, slots, nominal))
-            run = runs[-1]
+            run = _LoopRun(loop, hots, slots, nominal)
+            prep.runs.append(run)
             for n in loop.instances:
-                member_of[n] = run
+                prep.member_of[n] = run
+        # the instances outside loops that read a point loop's outputs through feedthrough
+        # and have stepped when it is solved: evaluated again after the solve
+        jacobi = self.name == "jacobi"
+        position = {name: i for i, name in enumerate(plan.order)}
+        for run in prep.runs:
+            if run.loop.mode == "point":
+                end = position[run.loop.instances[-1]]
+                run.settle_all = [hot_of[n] for n in settle.get(run.loop.index, [])]
+                run.settle = [
+                    hot_of[n] for n in settle.get(run.loop.index, []) if jacobi or position[n] < end
+                ]
+        return prep
 
-        work = np.zeros_like(state)  # the inputs a loop evaluation sets (x in its slots)
-        work_c = (ctypes.c_double * len(work)).from_buffer(work)
+    def _point_solve(
+        self,
+        prep: _Prepared,
+        run: _LoopRun,
+        t: float,
+        initial: bool = False,
+        logged: bool = True,
+    ) -> None:
+        """Solve an algebraic loop at ``t``: set inputs and read outputs, no step."""
+        state, work, work_c = prep.ctx.state, prep.work, prep.work_c
+        work[:] = state
+
+        def evaluate(x: np.ndarray) -> np.ndarray:
+            work[run.slots] = x
+            # one group: every member's inputs from x, then every member's outputs
+            step_groups((run.hots,), t, work_c, True, step=False)
+            return state[run.slots]
+
+        # the solution of the previous point is the better first guess: the values the
+        # members hold now were read after the step, each from inputs of the other time
+        guess = state[run.slots].copy() if run.last is None else run.last
+        self._solve(run, t, evaluate, guess, logged)
+        run.last = state[run.slots].copy()
+        for hot in run.settle_all if initial else run.settle:
+            exchange(hot, t, prep.ctx.state_c)
+
+    def initialize(self, ctx: RunContext) -> None:
+        """Solve the algebraic loops at t0 while the instances are in initialization mode.
+
+        The inputs set and outputs read take part in each FMU's initialization; the loops are
+        solved again once the instances have left it (:meth:`run`), since leaving
+        initialization mode may change the values.
+
+        Args:
+            ctx: the instances and the value array.
+        """
+        self._prep = self._prepare(ctx)
+        # the values the FMUs computed so far, read in the plan's order, as the first guess
+        for slave in ctx.instances:
+            exchange(slave.hot, ctx.start_time, ctx.state_c, inputs=False)
+        for run in self._prep.runs:
+            if run.loop.algebraic:
+                self._point_solve(self._prep, run, float(ctx.start_time), True, logged=False)
+                # the solve after initialization starts from the same guess as without this
+                # one: what leaving initialization mode changed is solved from scratch
+                run.last = None
+
+    def run(self, ctx: RunContext) -> None:
+        """Every macro step, with the loops solved (module docstring)."""
+        plan = ctx.plan
+        ordered = ctx.instances
+        state, state_c = ctx.state, ctx.state_c
+        prep = self._prep if self._prep is not None and self._prep.ctx is ctx else None
+        prep = prep or self._prepare(ctx)
+        self._prep = None
+        runs, member_of = prep.runs, prep.member_of
+        work, work_c = prep.work, prep.work_c
         start = np.zeros_like(state)  # Jacobi: the values of t_n
 
         def point_solve(run: _LoopRun, t: float, initial: bool = False) -> None:
-            work[:] = state
-
-            def evaluate(x: np.ndarray) -> np.ndarray:
-                work[run.slots] = x
-                # one group: every member's inputs from x, then every member's outputs
-                step_groups((run.hots,), t, work_c, True, step=False)
-                return state[run.slots]
-
-            # the solution of the previous point is the better first guess: the values the
-            # members hold now were read after the step, each from inputs of the other time
-            guess = state[run.slots].copy() if run.last is None else run.last
-            self._solve(run, t, evaluate, guess)
-            run.last = state[run.slots].copy()
-            for hot in run.settle_all if initial else run.settle:
-                exchange(hot, t, state_c)
+            self._point_solve(prep, run, t, initial)
 
         def step_solve(run: _LoopRun, t: float, h: float, source: np.ndarray) -> None:
             saved = save(run, t)
@@ -564,17 +639,6 @@ class LoopSolving(Algorithm):
             if jacobi:
                 out = ([("group", singles)] if singles else []) + loops_last
             return out
-
-        # the instances outside loops that read a point loop's outputs through feedthrough
-        # and have stepped when it is solved: evaluated again after the solve
-        position = {name: i for i, name in enumerate(plan.order)}
-        for run in runs:
-            if run.loop.mode == "point":
-                end = position[run.loop.instances[-1]]
-                run.settle_all = [hot_of[n] for n in settle.get(run.loop.index, [])]
-                run.settle = [
-                    hot_of[n] for n in settle.get(run.loop.index, []) if jacobi or position[n] < end
-                ]
 
         period = math.lcm(*multiples)
         schedule = [units(k) for k in range(period)] if period <= _MAX_SCHEDULE else None

@@ -260,22 +260,8 @@ class CoSimulation:
             if self.output_csv is not None:
                 writer = RowWriter(self.output_csv, plan.record_names, **columns)
             self._instantiate(plan, tmp, slaves)  # fills slaves as it goes, for cleanup
-            state = self._initialize(plan, slaves, recorder)
-            by_name = {s.name: s for s in slaves}
-            algorithm.run(
-                RunContext(
-                    plan=plan,
-                    instances=[by_name[name] for name in plan.order],
-                    state=state,
-                    state_c=slaves[0].state_c,
-                    recorder=recorder,
-                    writer=writer,
-                    start_time=self.start_time,
-                    base_step=self.base_step,
-                    progress=self.progress,
-                    real_time=self.real_time,
-                )
-            )
+            ctx = self._initialize(plan, slaves, recorder, writer, algorithm)
+            algorithm.run(ctx)
             t_end = float(recorder.rows[recorder.count - 1, 0])  # earlier if an FMU ended it
             self.termination = _termination(slaves, t_end)
             errors = [e for e in (s.shutdown(t_end) for s in slaves) if e is not None]
@@ -351,17 +337,38 @@ class CoSimulation:
             slaves.append(slave)
             slave.load(unzipped[path], self.fmu_logging)
 
-    def _initialize(self, plan: Plan, slaves: list[Instance], recorder: Recorder) -> np.ndarray:
-        """Initialize all instances, propagate at t0, record the first row; return the state.
+    def _initialize(
+        self,
+        plan: Plan,
+        slaves: list[Instance],
+        recorder: Recorder,
+        writer: RowWriter | None,
+        algorithm: Algorithm,
+    ) -> RunContext:
+        """Initialize all instances, propagate at t0, record the first row; return the run.
 
-        The state holds time (slot 0) and every value read from the FMUs; their output
-        buffers are views into it.
+        The value array holds time (slot 0) and every value read from the FMUs; their output
+        buffers are views into it. The algorithm's :meth:`~Algorithm.initialize` runs while
+        every instance is still in initialization mode, its parameters set.
         """
         t0 = self.start_time
         state = np.zeros(plan.n_slots)
         state_c = (ctypes.c_double * plan.n_slots).from_buffer(state)
         for slave in slaves:
             slave.allocate(state, state_c)
+        by_name = {s.name: s for s in slaves}
+        ctx = RunContext(
+            plan=plan,
+            instances=[by_name[name] for name in plan.order],
+            state=state,
+            state_c=state_c,
+            recorder=recorder,
+            writer=writer,
+            start_time=t0,
+            base_step=self.base_step,
+            progress=self.progress,
+            real_time=self.real_time,
+        )
         for slave in slaves:
             slave.call("fmi2SetupExperiment", t0, fmi2False, 0.0, t0, fmi2False, 0.0)
             for v, value in slave.plan.params_before_init:
@@ -371,6 +378,7 @@ class CoSimulation:
             slave.lifecycle = "initializing"
             for v, value in slave.plan.params_in_init:
                 slave.set_value(v, value, t0)
+        algorithm.initialize(ctx)
         for slave in slaves:
             slave.call("fmi2ExitInitializationMode", t0)
             slave.lifecycle = "initialized"
@@ -379,13 +387,10 @@ class CoSimulation:
         # execution order so feedthrough chains settle at t0.
         for slave in slaves:
             exchange(slave.hot, t0, slave.state_c, inputs=False)
-        by_name = {s.name: s for s in slaves}
-        for name in plan.order:
-            exchange(by_name[name].hot, t0, state_c)
-        state[0] = t0
-        np.take(state, plan.record_slots, out=recorder.rows[0], mode="clip")
-        recorder.count = 1
-        return state
+        for slave in ctx.instances:
+            exchange(slave.hot, t0, state_c)
+        ctx.record(t0)
+        return ctx
 
 
 def _termination(slaves: Sequence[Instance], t_end: float) -> Termination | None:
