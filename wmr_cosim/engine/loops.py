@@ -531,8 +531,8 @@ class LoopSolving(Algorithm):
         for run in self._prep.runs:
             if run.loop.algebraic:
                 self._point_solve(self._prep, run, float(ctx.start_time), True, logged=False)
-                # the solve after initialization starts from the same guess as without this
-                # one: what leaving initialization mode changed is solved from scratch
+                # the solve after initialization starts from the values the instances then
+                # hold (what leaving initialization mode changed), not from this solution
                 run.last = None
 
     def run(self, ctx: RunContext) -> None:
