@@ -39,7 +39,6 @@ from fmpy.fmi2 import (
     fmi2ValueReference,
 )
 
-from wmr_cosim.engine.model_description import storage
 from wmr_cosim.engine.plan import InstancePlan
 from wmr_cosim.errors import FMUError, FMULoadError, NonFiniteValueError
 
@@ -95,15 +94,23 @@ def raw_function(fmu: FMU2Slave, name: str) -> Callable[..., int]:
     return call
 
 
-# C signatures of the three calls of the inner loop (fmi2Status is an int-sized enum).
-_HOT_SIGNATURES = {
+# C signatures of the calls of the inner loop (fmi2Status and fmi3Status are int-sized enums).
+HOT_SIGNATURES = {
     "fmi2SetReal": "int (*)(void *, const unsigned int *, size_t, const double *)",
     "fmi2DoStep": "int (*)(void *, double, double, int)",
     "fmi2GetReal": "int (*)(void *, const unsigned int *, size_t, double *)",
+    "fmi3SetFloat64": "int (*)(void *, const unsigned int *, size_t, const double *, size_t)",
+    "fmi3GetFloat64": "int (*)(void *, const unsigned int *, size_t, double *, size_t)",
+    "fmi3DoStep": "int (*)(void *, double, double, bool, bool *, bool *, bool *, double *)",
 }
 
 
 _FFI: Any = None  # cffi.FFI(), made on first use (creating it costs 20 ms of start-up)
+
+
+def ffi() -> Any:
+    """The process's cffi.FFI() (None if cffi is missing)."""
+    return _ffi()
 
 
 def _ffi() -> Any:
@@ -118,6 +125,11 @@ def _ffi() -> Any:
     return _FFI
 
 
+def hot_function(fn: Any, name: str) -> Any:
+    """A cffi pointer to fmpy's ctypes function ``fn`` of :data:`HOT_SIGNATURES`, or None."""
+    return _hot_function(fn, name)
+
+
 def _hot_function(fn: Any, name: str) -> Any:
     """A cffi pointer to the same C function as fmpy's ctypes pointer ``fn``, or None.
 
@@ -128,7 +140,7 @@ def _hot_function(fn: Any, name: str) -> Any:
     if ffi is None or not isinstance(fn, ctypes._CFuncPtr):
         return None
     address = ctypes.cast(fn, ctypes.c_void_p).value
-    return ffi.cast(_HOT_SIGNATURES[name], address) if address else None
+    return ffi.cast(HOT_SIGNATURES[name], address) if address else None
 
 
 @dataclass
@@ -169,6 +181,11 @@ def _dispatch_log(env: Any, instance: bytes, status: int, category: bytes, messa
 _LOGGER = fmi2CallbackLoggerTYPE(_dispatch_log)
 
 
+def dispatch_log(env: Any, instance: bytes, status: int, category: bytes, message: bytes) -> None:
+    """Route one FMU log message to the instance whose sink id is ``env`` (any FMI version)."""
+    _dispatch_log(env, instance, status, category, message)
+
+
 def guard_pythonfmu_module(md: Any, unzipdir: str | Path) -> None:
     """Call before each ``fmi2Instantiate`` of an FMU extracted to ``unzipdir`` (any host).
 
@@ -201,7 +218,34 @@ def guard_pythonfmu_module(md: Any, unzipdir: str | Path) -> None:
 
 
 class Instance:
-    """A running instance: the FMU, its raw functions, buffers, lifecycle and log messages."""
+    """A running instance: the FMU, its raw functions, buffers, lifecycle and log messages.
+
+    This class runs FMI 2.0 co-simulation; :mod:`wmr_cosim.engine.fmi3` and
+    :mod:`wmr_cosim.engine.model_exchange` subclass it for FMI 3.0 and model exchange
+    (:func:`wmr_cosim.engine.instances.make_instance` picks the class). Subclasses change
+    the library class, the functions loaded, the lifecycle calls and the hot calls; the
+    algorithms see the same :class:`HotCalls` whatever the kind.
+    """
+
+    #: the FMI function names loaded into ``fn`` (raw pointers that return the status)
+    FUNCTIONS: tuple[str, ...] = (
+        "fmi2SetupExperiment",
+        "fmi2EnterInitializationMode",
+        "fmi2ExitInitializationMode",
+        "fmi2Terminate",
+        "fmi2DoStep",
+        "fmi2SetReal",
+        "fmi2GetReal",
+        "fmi2SetInteger",
+        "fmi2GetInteger",
+        "fmi2SetBoolean",
+        "fmi2GetBoolean",
+        "fmi2SetString",
+    )
+    #: the calls of the inner loop: set Real inputs, step, get Real outputs
+    HOT_NAMES = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")
+    TERMINATE = "fmi2Terminate"
+    INSTANTIATE = "fmi2Instantiate"
 
     def __init__(self, plan: InstancePlan, base_step: float):
         self.plan = plan
@@ -236,16 +280,27 @@ class Instance:
 
     # -- loading ---------------------------------------------------------------------------
 
+    def _library(self, unzipdir: Path) -> Any:
+        """fmpy's wrapper of the shared library (loads it)."""
+        md = self.plan.md
+        return FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=str(unzipdir),
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=self.name,
+        )
+
+    def _instantiate(self, fmu_logging: str) -> Any:
+        """Instantiate; return the instance pointer (raise if the FMU returned NULL)."""
+        self.callbacks = self._make_callbacks(fmu_logging)
+        self.fmu.instantiate(callbacks=self.callbacks, loggingOn=self.logging_on)
+        return self.fmu.component
+
     def load(self, unzipdir: Path, fmu_logging: str) -> None:
         md = self.plan.md
         cwd = os.getcwd()
         try:
-            self.fmu = FMU2Slave(
-                guid=md.guid,
-                unzipDirectory=str(unzipdir),
-                modelIdentifier=md.coSimulation.modelIdentifier,
-                instanceName=self.name,
-            )
+            self.fmu = self._library(unzipdir)
         except Exception as exc:
             raise FMULoadError(
                 f"cannot load the shared library for instance '{self.name}': {exc}",
@@ -256,36 +311,24 @@ class Instance:
             # back if that fails; the folder is removed after the run, and the process would
             # be left in a deleted working directory.
             os.chdir(cwd)
-        for name in (
-            "fmi2SetupExperiment",
-            "fmi2EnterInitializationMode",
-            "fmi2ExitInitializationMode",
-            "fmi2Terminate",
-            "fmi2DoStep",
-            "fmi2SetReal",
-            "fmi2GetReal",
-            "fmi2SetInteger",
-            "fmi2GetInteger",
-            "fmi2SetBoolean",
-            "fmi2GetBoolean",
-            "fmi2SetString",
-        ):
+        for name in self.FUNCTIONS:
             self.fn[name] = raw_function(self.fmu, name)
         self.logging_on = fmu_logging != "off"
-        self.callbacks = self._make_callbacks(fmu_logging)
         guard_pythonfmu_module(md, unzipdir)
         try:
-            self.fmu.instantiate(callbacks=self.callbacks, loggingOn=self.logging_on)
+            self.component = self._instantiate(fmu_logging)
+            if not self.component:
+                raise RuntimeError("NULL instance")
         except Exception as exc:
-            # fmi2Instantiate returned NULL: there is no instance to call or free.
+            # the instantiate function returned NULL: there is no instance to call or free.
             self.failed = True
             raise self.error(
-                "fmi2Instantiate returned no instance", "fmi2Instantiate", 0.0
+                f"{self.INSTANTIATE} returned no instance", self.INSTANTIATE, 0.0
             ) from exc
-        self.component = self.fmu.component
         self.lifecycle = "instantiated"
 
-    def _make_callbacks(self, fmu_logging: str) -> fmi2CallbackFunctions:
+    def open_log_sink(self, fmu_logging: str) -> int:
+        """Start collecting this instance's log messages; return the sink id (its env)."""
         self.sink_id = next(_sink_ids)
         _LOG_SINKS[self.sink_id] = _LogSink(
             self.name,
@@ -293,6 +336,26 @@ class Instance:
             _FORWARD_FROM.get(fmu_logging, len(_STATUS_LABELS)),
             logging.DEBUG if fmu_logging == "debug" else logging.INFO,
         )
+        return self.sink_id
+
+    # -- lifecycle (what the master calls to initialize) ------------------------------------
+
+    def setup_experiment(self, t0: float) -> None:
+        """Tell the FMU its start time (FMI 2.0 ``fmi2SetupExperiment``, no stop time)."""
+        self.call("fmi2SetupExperiment", t0, fmi2False, 0.0, t0, fmi2False, 0.0)
+
+    def enter_initialization(self, t0: float) -> None:
+        """Enter initialization mode."""
+        self.call("fmi2EnterInitializationMode", t0)
+        self.lifecycle = "initializing"
+
+    def exit_initialization(self, t0: float) -> None:
+        """Exit initialization mode: the instance is ready to step."""
+        self.call("fmi2ExitInitializationMode", t0)
+        self.lifecycle = "initialized"
+
+    def _make_callbacks(self, fmu_logging: str) -> fmi2CallbackFunctions:
+        self.open_log_sink(fmu_logging)
         callbacks = fmi2CallbackFunctions()
         callbacks.logger = _LOGGER
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
@@ -360,10 +423,11 @@ class Instance:
         The cffi pointers address the same memory as the ctypes arrays above (which stay
         alive with this object), so both views always agree.
         """
-        names = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")
-        hot = [_hot_function(self.fn[name], name) for name in names]
-        if any(f is None for f in hot):
-            set_real, do_step, get_real = (self.fn[name] for name in names)
+        set_name, step_name, get_name = self.HOT_NAMES
+        set_real, get_real = self.fn[set_name], self.fn[get_name]
+        do_step = self.fn[step_name] if step_name else None
+        hot_set, hot_get = _hot_function(set_real, set_name), _hot_function(get_real, get_name)
+        if hot_set is None or hot_get is None:
             component: Any = self.component
             in_vr, in_buf = self.in_real_vr, self.in_real_buf
             out_vr, out_buf, conn_vr = self.out_real_vr, self.out_real_buf, self.conn_real_vr
@@ -373,13 +437,17 @@ class Instance:
             def pointer(ctype: str, array: Any) -> Any:
                 return ffi.cast(ctype, ctypes.addressof(array))
 
-            set_real, do_step, get_real = hot
+            set_real, get_real = hot_set, hot_get
+            if do_step is not None:
+                do_step = _hot_function(do_step, step_name) or do_step
             component = ffi.cast("void *", self.component)
             in_vr = pointer("unsigned int *", self.in_real_vr)
             in_buf = pointer("double *", self.in_real_buf)
             out_vr = pointer("unsigned int *", self.out_real_vr)
             out_buf = pointer("double *", self.out_real_buf)
             conn_vr = pointer("unsigned int *", self.conn_real_vr)
+        do_step = self._step_function(do_step)
+        set_real, get_real = self._real_functions(set_real, get_real)
         self.hot = HotCalls(
             instance=self,
             component=component,
@@ -400,6 +468,14 @@ class Instance:
             n_conn=self.conn_real_n,
             generic_out=bool(self.out_generic),
         )
+
+    def _step_function(self, do_step: Any) -> Any:
+        """The ``do_step(component, t, h, no_set_prior) -> status`` the algorithms call."""
+        return do_step
+
+    def _real_functions(self, set_real: Any, get_real: Any) -> tuple[Any, Any]:
+        """The ``set_real``/``get_real(component, vr, n, buf) -> status`` of the hot calls."""
+        return set_real, get_real
 
     def state_functions(self) -> tuple[Callable[..., int], Callable[..., int], Callable[..., int]]:
         """``fmi2GetFMUstate``, ``fmi2SetFMUstate``, ``fmi2FreeFMUstate`` (raw, return status)."""
@@ -443,7 +519,7 @@ class Instance:
         if status >= ERROR:
             self.failed = True
         what = f"{call}{context} returned {label}"
-        if status == DISCARD and call == "fmi2DoStep":
+        if status == DISCARD and call in ("fmi2DoStep", "fmi3DoStep"):
             what += " (the FMU discarded the step; the master does not retry with a smaller one)"
         raise self.error(what, call, t, status=label)
 
@@ -451,7 +527,7 @@ class Instance:
         self.check(self.fn[name](self.component, *args), name, t)
 
     def set_value(self, mv: Any, value: Any, t: float) -> None:
-        kind = storage(mv)
+        kind = self.plan.kind(mv)
         vr = (fmi2ValueReference * 1)(mv.valueReference)
         if kind == "Real":
             buf: Any = (fmi2Real * 1)(float(value))
@@ -501,10 +577,10 @@ class Instance:
         if self.failed or self.freed or self.fmu is None:
             return None
         if self.lifecycle == "initialized":
-            status = self.fn["fmi2Terminate"](self.component)
+            status = self.fn[self.TERMINATE](self.component)
             self.lifecycle = "terminated"
             try:
-                self.check(status, "fmi2Terminate", t)
+                self.check(status, self.TERMINATE, t)
             except FMUError as exc:
                 error = exc
         if not self.failed and self.lifecycle != "new":

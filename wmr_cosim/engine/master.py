@@ -1,10 +1,14 @@
-"""The co-simulation master: runs FMI 2.0 co-simulation FMUs connected output -> input.
+"""The co-simulation master: runs FMI 2.0 and 3.0 FMUs connected output -> input.
+
+Co-simulation FMUs step themselves; model-exchange FMUs are integrated between communication
+points by :mod:`wmr_cosim.engine.model_exchange`; both look alike to the algorithms.
 
 It knows nothing about the models it runs. :meth:`CoSimulation.check` plans the run
 (:mod:`wmr_cosim.engine.plan`: model descriptions, parameters, connections, sources,
 recording, time grid, execution order) without loading anything. :meth:`CoSimulation.run`
 extracts each FMU into one temporary folder (always removed; unsafe archives are refused),
-instantiates all, calls ``fmi2SetupExperiment(t0)`` (no stop time: the FMU's own ``t + h`` may
+instantiates all, calls ``fmi2SetupExperiment(t0)`` (FMI 3.0: the start time goes with
+``fmi3EnterInitializationMode``; no stop time: the FMU's own ``t + h`` may
 land a rounding error past it), sets start values of variables with ``initial="approx"``,
 enters initialization mode, sets the other parameters and start values, exits it; then reads
 every instance's outputs and, in execution order, sets each instance's inputs and reads its
@@ -31,7 +35,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from fmpy.fmi2 import fmi2False
 
 from wmr_cosim.engine.algorithms import (
     Algorithm,
@@ -46,6 +49,7 @@ from wmr_cosim.engine.instance import (
     guard_pythonfmu_module,
     set_inputs,
 )
+from wmr_cosim.engine.instances import make_instance
 from wmr_cosim.engine.model_description import other_platform_binary
 from wmr_cosim.engine.options import FIXED_STEP_ALGORITHMS, FMU_LOGGING
 from wmr_cosim.engine.plan import (
@@ -276,6 +280,10 @@ class CoSimulation:
         elif detail:
             log.error("run stopped by %s; %s", type(exc).__name__, detail)
 
+    def _duration(self) -> float:
+        """stop_time - start_time [s] (a model-exchange instance's default max step is 1/50)."""
+        return float(self.stop_time - self.start_time)
+
     def _instantiate(self, plan: Plan, tmp: Path, slaves: list[Instance]) -> None:
         unzipped: dict[Path, Path] = {}
         for k, ip in enumerate(plan.instances):
@@ -288,7 +296,7 @@ class CoSimulation:
                     raise FMULoadError(
                         f"cannot extract the FMU: {exc.reason}", path=ip.spec.fmu
                     ) from exc
-            slave = Instance(ip, self.base_step)
+            slave = make_instance(ip, self.base_step, self._duration())
             slaves.append(slave)
             slave.load(unzipped[path], self.fmu_logging)
 
@@ -304,17 +312,15 @@ class CoSimulation:
         for slave in slaves:
             slave.allocate(state, state_c)
         for slave in slaves:
-            slave.call("fmi2SetupExperiment", t0, fmi2False, 0.0, t0, fmi2False, 0.0)
+            slave.setup_experiment(t0)
             for v, value in slave.plan.params_before_init:
                 slave.set_value(v, value, t0)
         for slave in slaves:
-            slave.call("fmi2EnterInitializationMode", t0)
-            slave.lifecycle = "initializing"
+            slave.enter_initialization(t0)
             for v, value in slave.plan.params_in_init:
                 slave.set_value(v, value, t0)
         for slave in slaves:
-            slave.call("fmi2ExitInitializationMode", t0)
-            slave.lifecycle = "initialized"
+            slave.exit_initialization(t0)
         # Initial propagation: read everything once so inputs fed "backwards" (from instances
         # later in the order, which never feed a direct feedthrough) get a value, then go in
         # execution order so feedthrough chains settle at t0.

@@ -18,7 +18,17 @@ from typing import Any
 import numpy as np
 
 from wmr_cosim.engine import graph
-from wmr_cosim.engine.model_description import read_model_description, storage, unit_of
+from wmr_cosim.engine.model_description import (
+    element_count,
+    element_names,
+    is_fmi3,
+    read_model_description,
+    resolve_interface,
+    storage,
+    unit_of,
+    value_family,
+)
+from wmr_cosim.engine.solver_options import SolverSettings
 from wmr_cosim.errors import AlgebraicLoopError, ConnectionSpecError, SetupError
 
 # Relative tolerance for "an integer multiple of base_step".
@@ -34,13 +44,19 @@ class InstanceSpec:
 
     ``parameters`` are applied during initialization: parameters and start values alike (any
     variable with causality parameter or input, or a non-constant one whose start value may be
-    set). ``step_multiple`` makes its communication step ``step_multiple * base_step``.
+    set; an FMI 3.0 array takes a list). ``step_multiple`` makes its communication step
+    ``step_multiple * base_step``. ``interface`` is ``"co-simulation"`` or
+    ``"model-exchange"`` (None: co-simulation where the FMU has it, else model exchange);
+    ``solver`` integrates a model-exchange instance (None: the defaults of
+    :class:`~wmr_cosim.engine.solver_options.SolverSettings`).
     """
 
     name: str
     fmu: Path
     step_multiple: int = 1
-    parameters: dict[str, float | int | bool | str] = field(default_factory=dict)
+    parameters: dict[str, Any] = field(default_factory=dict)
+    interface: str | None = None
+    solver: SolverSettings | None = None
 
     def __post_init__(self) -> None:
         self.fmu = Path(self.fmu)
@@ -85,9 +101,10 @@ class InputFeed:
     """What feeds one input: a connected output (by state slot) or a source."""
 
     var: Any  # fmpy ModelVariable of the input
-    slot: int | None = None
+    slot: int | None = None  # of its first element (an FMI 3.0 array fills `size` slots)
     source: SourceFn | None = None
     origin: str = ""  # "from plant.x" or "from source Step(...)", for messages
+    size: int = 1  # elements
 
 
 @dataclass
@@ -108,12 +125,23 @@ class InstancePlan:
     params_in_init: list[tuple[Any, Any]] = field(default_factory=list)
     first_slot: int = 0
     # the first n_connected_real Real reads feed other instances' inputs; the rest are
-    # only recorded and need reading only at recording steps
+    # only recorded and need reading only at recording steps (counted in elements)
     n_connected_real: int = 0
+    interface: str = "co-simulation"  # or "model-exchange"
+    fmi3: bool = False
 
     @property
     def name(self) -> str:
         return self.spec.name
+
+    def kind(self, v: Any) -> str:
+        """The get/set family of one of this instance's variables (:func:`storage`)."""
+        return storage(v, self.fmi3)
+
+    @property
+    def n_slots(self) -> int:
+        """Slots of the value array this instance's reads fill."""
+        return sum(element_count(v) for reads in self.reads.values() for v in reads)
 
 
 @dataclass
@@ -164,12 +192,16 @@ def make_plan(
     plans: dict[str, InstancePlan] = {}
     for spec in instances:
         _check_instance_spec(spec, plans, n_steps)
-        md = read_model_description(spec.fmu, spec.name)
+        md = read_model_description(spec.fmu, spec.name, spec.interface)
+        interface = resolve_interface(md, spec.interface, spec.name, spec.fmu)
+        _check_supported(spec, md, interface)
         plans[spec.name] = InstancePlan(
             spec=spec,
             md=md,
             variables={v.name: v for v in md.modelVariables},
             feedthrough=graph.output_dependencies(md),
+            interface=interface,
+            fmi3=is_fmi3(md),
         )
     for ip in plans.values():
         _plan_parameters(ip)
@@ -193,9 +225,10 @@ def make_plan(
             raise ConnectionSpecError(
                 f"{what}: '{target}' has causality {dst.causality}; a source feeds an input"
             )
-        if dst.type != "Real":
+        if dst_ip.kind(dst) != "Real" or element_count(dst) != 1:
             raise ConnectionSpecError(
-                f"{what}: '{target}' is {dst.type}; sources feed Real inputs only"
+                f"{what}: '{target}' is {dst.type}{_shape_text(dst)}; sources feed scalar "
+                "Real (FMI 2.0) or Float64 (FMI 3.0) inputs only"
             )
         if not callable(source):
             raise ConnectionSpecError(f"{what}: expected a callable t -> float, got {source!r}")
@@ -225,7 +258,7 @@ def make_plan(
             (ip, v)
             for ip in plans.values()
             for v in ip.md.modelVariables
-            if v.causality == "output" and v.type != "String"
+            if v.causality == "output" and value_family(v) in ("float", "integer", "Boolean")
         ]
     else:
         recorded = []
@@ -237,9 +270,9 @@ def make_plan(
                 raise ConnectionSpecError(f"record: '{name}' is listed twice")
             seen.add(name)
             ip, v = _resolve(plans, name, "record")
-            if v.type == "String":
+            if value_family(v) not in ("float", "integer", "Boolean"):
                 raise ConnectionSpecError(
-                    f"record: '{name}' is a String; only numbers can be recorded"
+                    f"record: '{name}' is a {v.type}; only numbers and Booleans can be recorded"
                 )
             recorded.append((ip, v))
 
@@ -255,17 +288,18 @@ def make_plan(
     for ip in plans.values():
         real = ip.reads["Real"]
         real.sort(key=lambda v, ip=ip: (ip.name, v.name) not in connected)
-        ip.n_connected_real = sum((ip.name, v.name) in connected for v in real)
+        ip.n_connected_real = sum(element_count(v) for v in real if (ip.name, v.name) in connected)
 
-    # State layout: slot 0 is time, then per instance its Real, Integer, Boolean reads.
+    # State layout: slot 0 is time, then per instance its Real, Integer, Boolean (and for
+    # FMI 3.0 the other types') reads, one slot per element.
     slots: dict[tuple[str, str], int] = {}
     next_slot = 1
     for ip in plans.values():
         ip.first_slot = next_slot
-        for kind in ("Real", "Integer", "Boolean"):
+        for kind in ip.reads:
             for v in ip.reads[kind]:
                 slots[(ip.name, v.name)] = next_slot
-                next_slot += 1
+                next_slot += element_count(v)
     for dst_ip, dst, src, source in pending_feeds:
         if src is not None:
             src_ip, src_var = src
@@ -273,20 +307,27 @@ def make_plan(
                 dst,
                 slot=slots[(src_ip.name, src_var.name)],
                 origin=f"from {src_ip.name}.{src_var.name}",
+                size=element_count(dst),
             )
         else:
             feed = InputFeed(dst, source=source, origin=f"from source {source!r}")
-        dst_ip.inputs[storage(dst)].append(feed)
+        dst_ip.inputs.setdefault(dst_ip.kind(dst), []).append(feed)
+
+    record_names = []
+    record_slots = [0]
+    for ip, v in recorded:
+        first = slots[(ip.name, v.name)]
+        for k, element in enumerate(element_names(v)):
+            record_names.append(f"{ip.name}.{element}")
+            record_slots.append(first + k)
 
     return Plan(
         instances=list(plans.values()),
         order=order,
         n_steps=n_steps,
         record_every=record_every,
-        record_names=[f"{ip.name}.{v.name}" for ip, v in recorded],
-        record_slots=np.array(
-            [0] + [slots[(ip.name, v.name)] for ip, v in recorded], dtype=np.intp
-        ),
+        record_names=record_names,
+        record_slots=np.array(record_slots, dtype=np.intp),
         n_slots=next_slot,
     )
 
@@ -390,13 +431,19 @@ def _check_connection(what: str, conn: Connection, src: Any, dst: Any) -> None:
         raise ConnectionSpecError(
             f"{what}: target '{conn.target}' has causality {dst.causality}; it must be an input"
         )
-    if src.type != dst.type:
+    if value_family(src) != value_family(dst):
         raise ConnectionSpecError(
             f"{what}: type mismatch, '{conn.source}' is {src.type} but '{conn.target}' is "
             f"{dst.type}"
         )
-    if src.type == "String":
-        raise ConnectionSpecError(f"{what}: String connections are not supported")
+    if value_family(src) not in ("float", "integer", "Boolean"):
+        raise ConnectionSpecError(f"{what}: {src.type} connections are not supported")
+    if tuple(getattr(src, "shape", ()) or ()) != tuple(getattr(dst, "shape", ()) or ()):
+        raise ConnectionSpecError(
+            f"{what}: shape mismatch, '{conn.source}' is {src.type}{_shape_text(src)} but "
+            f"'{conn.target}' is {dst.type}{_shape_text(dst)}; arrays connect whole, with the "
+            "same shape"
+        )
     src_unit, dst_unit = unit_of(src), unit_of(dst)
     if src_unit and dst_unit and src_unit != dst_unit:
         raise ConnectionSpecError(
@@ -413,8 +460,33 @@ def _mark_fed(fed: dict[str, str], target: str, what: str) -> None:
     fed[target] = what
 
 
+def _shape_text(v: Any) -> str:
+    shape = tuple(getattr(v, "shape", ()) or ())
+    return f"[{','.join(str(n) for n in shape)}]" if shape else ""
+
+
+def _check_supported(spec: InstanceSpec, md: Any, interface: str) -> None:
+    """Refuse, naming the instance, what the master does not run: clocks, Binary ports."""
+    where = f"instance '{spec.name}' ({spec.fmu.name})"
+    clocks = [v.name for v in md.modelVariables if v.type == "Clock"]
+    if clocks:
+        raise SetupError(
+            f"{where} has clocks ({', '.join(clocks[:3])}); the master runs neither clocked "
+            "partitions, event mode nor scheduled execution",
+            field=f"instances.{spec.name}",
+        )
+    if spec.solver is not None:
+        if interface != "model-exchange":
+            raise SetupError(
+                f"{where} runs as {interface}; solver settings apply to model exchange only",
+                field=f"instances.{spec.name}.solver",
+            )
+        for name, problem in spec.solver.problems():
+            raise SetupError(problem, field=f"instances.{spec.name}.solver.{name}")
+
+
 def _add_read(ip: InstancePlan, v: Any) -> None:
-    reads = ip.reads[storage(v)]
+    reads = ip.reads.setdefault(ip.kind(v), [])
     if all(r is not v for r in reads):
         reads.append(v)
 
@@ -435,29 +507,69 @@ def _plan_parameters(ip: InstancePlan) -> None:
                 "so it cannot be set",
                 field=f"parameter {where}",
             )
-        kind = storage(v)
-        ok = {
-            "Real": is_number(value) and abs(value) <= sys.float_info.max,  # finite
-            "Integer": isinstance(value, int)
-            and not isinstance(value, bool)
-            and -(2**31) <= value < 2**31,  # fmi2Integer is a C int
-            "Boolean": isinstance(value, bool),
-            "String": isinstance(value, str),
-        }.get(kind, False)
-        if not ok:
-            expected = {
-                "Real": "a finite number",
-                "Integer": "a 32-bit integer",
-                "Boolean": "true or false",
-                "String": "a string",
-            }.get(kind, f"a value of type {v.type}")
-            raise SetupError(
-                f"is {v.type}, expected {expected}, got {value!r}", field=f"parameter {where}"
-            )
-        _check_bounds(ip, v, value, where)
+        kind = ip.kind(v)
+        count = element_count(v)
+        if getattr(v, "shape", None):
+            if not isinstance(value, list | tuple) or len(value) != count:
+                raise SetupError(
+                    f"is an array {v.type}{_shape_text(v)}, expected a list of {count} values "
+                    f"(row-major), got {value!r}",
+                    field=f"parameter {where}",
+                )
+            elements = list(value)
+        else:
+            elements = [value]
+        for element in elements:
+            if not _value_fits(kind, element):
+                raise SetupError(
+                    f"is {v.type}, expected {_EXPECTED.get(kind, f'a value of type {v.type}')}, "
+                    f"got {element!r}",
+                    field=f"parameter {where}",
+                )
+            _check_bounds(ip, v, element, where)
         # FMI 2.0 allows "approx" start values only before initialization mode.
         target = ip.params_before_init if v.initial == "approx" else ip.params_in_init
         target.append((v, value))
+
+
+# The C integer types of FMI 2.0 and 3.0: (lowest, highest) value.
+_INTEGER_RANGES = {
+    "Integer": (-(2**31), 2**31 - 1),  # fmi2Integer is a C int
+    "Int8": (-(2**7), 2**7 - 1),
+    "UInt8": (0, 2**8 - 1),
+    "Int16": (-(2**15), 2**15 - 1),
+    "UInt16": (0, 2**16 - 1),
+    "Int32": (-(2**31), 2**31 - 1),
+    "UInt32": (0, 2**32 - 1),
+    "Int64": (-(2**63), 2**63 - 1),
+    "UInt64": (0, 2**64 - 1),
+}
+_EXPECTED = {
+    "Real": "a finite number",
+    "Float32": "a finite number",
+    "Integer": "a 32-bit integer",
+    "Boolean": "true or false",
+    "String": "a string",
+    **{
+        kind: f"an integer in [{low}, {high}]"
+        for kind, (low, high) in _INTEGER_RANGES.items()
+        if kind != "Integer"
+    },
+}
+
+
+def _value_fits(kind: str, value: Any) -> bool:
+    """``value`` can be set through the get/set family ``kind``."""
+    if kind in ("Real", "Float32"):
+        return is_number(value) and abs(value) <= sys.float_info.max  # finite
+    if kind in _INTEGER_RANGES:
+        low, high = _INTEGER_RANGES[kind]
+        return isinstance(value, int) and not isinstance(value, bool) and low <= value <= high
+    if kind == "Boolean":
+        return isinstance(value, bool)
+    if kind == "String":
+        return isinstance(value, str)
+    return False
 
 
 def _check_bounds(ip: InstancePlan, v: Any, value: Any, where: str) -> None:
