@@ -164,7 +164,9 @@ class ModelExchangeCalls:
             self.time = t
             self._held = list(self.in_real_buf)
         held = list(self.in_real_buf)
-        if t != self.time:  # a rollback restored the FMU's state at t
+        # (t + h of the last step and the algorithm's t0 + n * h may differ in the last bit)
+        if not math.isclose(t, self.time, rel_tol=1e-12, abs_tol=1e-15):
+            # a rollback restored the FMU's state at t
             self._fmu_call("setTime", t, fmu.setTime, t)
             self._restart = True
         elif held != self._held:
