@@ -1,7 +1,7 @@
 """Test FMU (FMI 3.0 co-simulation): the types and arrays the master exchanges.
 
 x' = k * u integrated exactly for a held input (x <- x + h * k * u); y = gain * x; the
-Float64 array input w[2] feeds the array output a[3] = (w1 + w2, w1 - w2, n * x); Int32 n,
+Float64 array input w[3] feeds the array output a[3] = (w1 + w2, w1 - w2, n x + w3); Int32 n,
 Boolean flip and String label are parameters; count (Int32) counts the steps, positive
 (Boolean) is x > 0.
 """
@@ -31,7 +31,7 @@ class Tst3Types(Fmi3Slave):
         self.flip = False
         self.label = "none"
         self.u = 0.0
-        self.w = np.zeros(2)
+        self.w = np.zeros(3)
         self.x = 0.0
         self.y = 0.0
         self.a = np.zeros(3)
@@ -58,13 +58,13 @@ class Tst3Types(Fmi3Slave):
         )
         self.register_variable(Float64("u", causality=Fmi3Causality.input, start=0.0))
         self.register_variable(
-            Float64("w", causality=Fmi3Causality.input, start=np.zeros(2),
-                    dimensions=[Dimension(start="2")])
+            Float64("w", causality=Fmi3Causality.input, start=np.zeros(3),
+                    dimensions=[Dimension(start="3")])
         )
         # pythonfmu3 0.3.4 sets arrays with np.reshape(v, newshape=...), a keyword NumPy 2.4
         # removed; set this array without it
         w = next(v for v in self.vars.values() if v.name == "w")
-        w.setter = lambda values: setattr(self, "w", np.reshape(np.asarray(values, float), (2,)))
+        w.setter = lambda values: setattr(self, "w", np.reshape(np.asarray(values, float), (3,)))
         for name in ("x", "y"):
             self.register_variable(
                 Float64(name, causality=Fmi3Causality.output, initial=Fmi3Initial.exact, start=0.0)
@@ -85,7 +85,7 @@ class Tst3Types(Fmi3Slave):
     def _outputs(self):
         sign = -1.0 if self.flip else 1.0
         self.y = sign * self.gain * self.x
-        self.a = np.array([self.w[0] + self.w[1], self.w[0] - self.w[1], self.n * self.x])
+        self.a = np.array([self.w[0] + self.w[1], self.w[0] - self.w[1], self.n * self.x + self.w[2]])
         self.positive = bool(self.x > 0.0)
 
     def exit_initialization_mode(self):

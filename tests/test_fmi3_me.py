@@ -1,0 +1,268 @@
+"""FMI 3.0 co-simulation and Model Exchange (FMI 2.0 and 3.0) instances in the master.
+
+The references are fmpy's own ``simulate_fmu`` on the same FMU and output grid (same CVode,
+same tolerance and max step, so the rows agree to rounding), and analytic recursions for the
+mixed FMI 2.0 / 3.0 system. FMUs (built once per module):
+
+* ``Tst3Types`` (pythonfmu3, FMI 3.0 CS): Float64, Int32, Boolean, String, arrays;
+* ``Tst3Ball`` (pythonfmu3, FMI 3.0 ME + CS): a bouncing ball, state events;
+* ``Tst2Oscillator`` (C, compiled here with gcc against fmpy's FMI 2.0 headers; FMI 2.0 ME
+  only): a damped oscillator with an input and a time event.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pytest
+
+from wmr_cosim.engine.master import Connection, CoSimulation, InstanceSpec
+from wmr_cosim.engine.solver_options import SolverSettings
+from wmr_cosim.errors import ConnectionSpecError, FMULoadError, SetupError
+
+SOURCES3 = Path(__file__).parent / "fmu_sources3"
+SOURCES_C = Path(__file__).parent / "fmu_sources_c"
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory: pytest.TempPathFactory, helper_fmus: dict[str, Path]) -> dict[str, Path]:
+    """The FMI 3.0 test FMUs (built in a child process: their modules must not be imported
+    here), the C FMI 2.0 ME FMU and the FMI 2.0 helper FMUs."""
+    dest = tmp_path_factory.mktemp("fmi3_fmus")
+    code = (
+        "import sys\n"
+        "from pythonfmu3.builder import FmuBuilder\n"
+        "for script in sys.argv[2:]:\n"
+        "    print(FmuBuilder.build_FMU(script, dest=sys.argv[1], needsExecutionTool='false'))\n"
+    )
+    scripts = [str(SOURCES3 / "tst3_types.py"), str(SOURCES3 / "tst3_ball.py")]
+    done = subprocess.run(
+        [sys.executable, "-c", code, str(dest), *scripts],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    built = {Path(line).stem: Path(line) for line in done.stdout.split()}
+    if shutil.which("gcc"):
+        built["Tst2Oscillator"] = build_c_fmu(dest)
+    return {**helper_fmus, **built}
+
+
+def build_c_fmu(dest: Path) -> Path:
+    """Compile tests/fmu_sources_c/tst2_oscillator.c into an FMI 2.0 ME FMU."""
+    include = Path(fmpy.__file__).parent / "c-code"
+    library = dest / "tst2_oscillator.so"
+    subprocess.run(
+        ["gcc", "-shared", "-fPIC", "-O2", "-I", str(include), "-o", str(library),
+         str(SOURCES_C / "tst2_oscillator.c")],
+        check=True,
+    )  # fmt: skip
+    fmu = dest / "Tst2Oscillator.fmu"
+    with zipfile.ZipFile(fmu, "w") as archive:
+        archive.write(SOURCES_C / "tst2_oscillator.xml", "modelDescription.xml")
+        archive.write(library, f"binaries/{fmpy.platform}/tst2_oscillator.so")
+    return fmu
+
+
+def column(result, name: str) -> np.ndarray:
+    return np.asarray(result[name], dtype=float)
+
+
+# --- agreement with fmpy's simulate_fmu ----------------------------------------------------
+
+
+def test_fmi3_cs_types_and_arrays_give_fmpy_rows(fmus):
+    values = {"u": 0.75, "k": 2.0, "n": 4, "flip": True, "label": "abc", "w": [1.0, 0.25, -2.0]}
+    ref = fmpy.simulate_fmu(
+        str(fmus["Tst3Types"]), stop_time=1.0, output_interval=0.05, start_values=values
+    )
+    res = CoSimulation(
+        [InstanceSpec("t", fmus["Tst3Types"], parameters=values)], [], stop_time=1.0, base_step=0.05
+    ).run()
+    assert res.names == [
+        "time", "t.x", "t.y", "t.a[1]", "t.a[2]", "t.a[3]", "t.count", "t.positive",
+    ]  # fmt: skip
+    assert len(ref) == len(column(res, "time")) == 21
+    np.testing.assert_allclose(column(res, "time"), ref["time"], rtol=0, atol=1e-12)
+    for name in ("x", "y", "count", "positive"):
+        np.testing.assert_allclose(column(res, f"t.{name}"), ref[name], rtol=0, atol=1e-9)
+    for i in range(3):
+        np.testing.assert_allclose(column(res, f"t.a[{i + 1}]"), ref["a"][:, i], rtol=0, atol=1e-9)
+    # and the values mean what the FMU says: y = -gain x (flip), x = k u t
+    np.testing.assert_allclose(column(res, "t.x")[-1], 2.0 * 0.75 * 1.0, rtol=1e-12)
+    np.testing.assert_allclose(column(res, "t.y")[-1], -2.0 * 1.5, rtol=1e-12)
+
+
+def test_fmi3_me_bouncing_ball_gives_fmpy_rows_and_bounces(fmus):
+    ref = fmpy.simulate_fmu(
+        str(fmus["Tst3Ball"]),
+        fmi_type="ModelExchange",
+        stop_time=2.0,
+        output_interval=0.01,
+        record_events=False,
+    )
+    res = CoSimulation(
+        [InstanceSpec("ball", fmus["Tst3Ball"], interface="model-exchange")],
+        [],
+        stop_time=2.0,
+        base_step=0.01,
+    ).run()
+    assert len(column(res, "ball.h")) == len(ref) == 201
+    np.testing.assert_allclose(column(res, "ball.h"), ref["h"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(column(res, "ball.v"), ref["v"], rtol=0, atol=1e-9)
+    # independent check: the bounces come where the analytic ball bounces, and it stays up
+    v, t = column(res, "ball.v"), column(res, "time")
+    bounces = t[1:][np.diff(v) > 0]
+    t1 = np.sqrt(2 / 9.81)
+    expected = [t1, t1 * (1 + 2 * 0.7), t1 * (1 + 2 * 0.7 + 2 * 0.49)]
+    for when in expected:
+        assert np.min(np.abs(bounces - when)) <= 0.01
+    assert column(res, "ball.h").min() > -1e-9
+
+
+@pytest.mark.skipif(not shutil.which("gcc"), reason="needs gcc for the C test FMU")
+def test_fmi2_me_oscillator_with_time_event_gives_fmpy_rows(fmus):
+    ref = fmpy.simulate_fmu(
+        str(fmus["Tst2Oscillator"]),
+        stop_time=2.0,
+        output_interval=0.01,
+        record_events=False,
+        start_values={"u": 0.3, "c": 0.8},
+    )
+    res = CoSimulation(
+        [InstanceSpec("osc", fmus["Tst2Oscillator"], parameters={"u": 0.3, "c": 0.8})],
+        [],
+        stop_time=2.0,
+        base_step=0.01,
+    ).run()
+    for name in ("x", "v"):
+        np.testing.assert_allclose(column(res, f"osc.{name}"), ref[name], rtol=0, atol=1e-9)
+
+
+@pytest.mark.skipif(not shutil.which("gcc"), reason="needs gcc for the C test FMU")
+def test_me_input_is_held_over_the_step_and_solver_settings_apply(fmus):
+    # u fed by a source that jumps at t = 1: the ME plant must see it from the point it is
+    # sampled at; compare with fmpy's run of the two halves glued at t = 1 (same solver).
+    from wmr_cosim.engine.sources import Step
+
+    tight = SolverSettings(relative_tolerance=1e-9, max_step=0.01)
+    res = CoSimulation(
+        [InstanceSpec("osc", fmus["Tst2Oscillator"], parameters={"t_switch": 5.0}, solver=tight)],
+        [],
+        sources={"osc.u": Step(time=1.0, before=0.0, after=2.0)},
+        stop_time=2.0,
+        base_step=0.01,
+    ).run()
+    # analytic: x'' + c x' + k x = u, k = 4, c = 0.5, x(0) = 1, v(0) = 0, u = 2 H(t - 1)
+    from scipy.integrate import solve_ivp
+
+    def rhs(t, y, u):
+        return [y[1], -4.0 * y[0] - 0.5 * y[1] + u]
+
+    first = solve_ivp(
+        rhs, (0, 1), [1.0, 0.0], args=(0.0,), rtol=1e-11, atol=1e-12, dense_output=True
+    )
+    second = solve_ivp(
+        rhs, (1, 2), first.y[:, -1], args=(2.0,), rtol=1e-11, atol=1e-12, dense_output=True
+    )
+    t = column(res, "time")
+    exact = np.where(t <= 1.0, first.sol(np.minimum(t, 1.0))[0], second.sol(np.maximum(t, 1.0))[0])
+    np.testing.assert_allclose(column(res, "osc.x"), exact, rtol=0, atol=1e-6)
+
+
+# --- one system of FMI 2.0 and 3.0 instances -----------------------------------------------
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_mixed_fmi2_and_fmi3_system_follows_the_analytic_recursion(fmus, algorithm):
+    h, n = 0.1, 10
+    res = CoSimulation(
+        [
+            InstanceSpec("integ", fmus["tst_integrator"]),  # FMI 2.0: x' = u, u = 1
+            InstanceSpec("t3", fmus["Tst3Types"], parameters={"gain": 3.0}),  # FMI 3.0
+            InstanceSpec("t3b", fmus["Tst3Types"], parameters={"n": 2}),  # FMI 3.0, arrays in
+            InstanceSpec("gain", fmus["tst_gain"], parameters={"k": 0.5}),  # FMI 2.0
+        ],
+        [
+            Connection("integ.x", "t3.u"),  # FMI 2.0 Real -> FMI 3.0 Float64
+            Connection("t3.y", "gain.u"),  # FMI 3.0 Float64 -> FMI 2.0 Real (feedthrough)
+            Connection("t3.a", "t3b.w"),  # a whole Float64[3] array
+        ],
+        sources={"integ.u": lambda t: 1.0},
+        stop_time=n * h,
+        base_step=h,
+        algorithm=algorithm,
+    ).run()
+    steps = np.arange(n + 1)
+    # integ.x_k = k h; t3 integrates the integrator's output: Gauss-Seidel sees the new
+    # value (x_{k+1} = x_k + h (k+1) h), Jacobi the old one (x_k + h k h)
+    lag = 0 if algorithm == "gauss-seidel" else 1
+    expected_x = h * h * (steps * (steps + 1) / 2 - lag * steps)
+    np.testing.assert_allclose(column(res, "integ.x"), steps * h, atol=1e-12)
+    np.testing.assert_allclose(column(res, "t3.x"), expected_x, atol=1e-12)
+    np.testing.assert_allclose(column(res, "t3.y"), 3.0 * expected_x, atol=1e-12)
+    # gain (feedthrough) sees t3.y of the same point (Gauss-Seidel) or of the one before
+    seen = expected_x[1:] if lag == 0 else expected_x[:-1]
+    np.testing.assert_allclose(column(res, "gain.y")[1:], 0.5 * 3.0 * seen, atol=1e-12)
+    # t3b's input array is t3's output array: a3 = n x + w3 with x = 0 (u = 0) -> t3.a[3]
+    # (held over t3b's step: Gauss-Seidel the new value, Jacobi the one before)
+    np.testing.assert_allclose(column(res, "t3b.a[3]")[1:], column(res, "t3.a[3]")[1:] if lag == 0
+                               else column(res, "t3.a[3]")[:-1], atol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(column(res, "t3.count"), steps)
+
+
+# --- refusals with a clear message ---------------------------------------------------------
+
+
+def test_interface_choice_and_its_errors(fmus):
+    def check(*specs, connections=()):
+        CoSimulation(list(specs), list(connections), stop_time=1.0, base_step=0.1).check()
+
+    with pytest.raises(
+        FMULoadError,
+        match="asks for interface 'model-exchange', but the FMU offers only co-simulation",
+    ):
+        check(InstanceSpec("t", fmus["Tst3Types"], interface="model-exchange"))
+    with pytest.raises(FMULoadError, match="interface must be one of"):
+        check(InstanceSpec("t", fmus["Tst3Types"], interface="modelexchange"))
+    with pytest.raises(SetupError, match="solver settings apply to model exchange only"):
+        check(InstanceSpec("b", fmus["Tst3Ball"], solver=SolverSettings()))
+    with pytest.raises(SetupError, match="relative_tolerance"):
+        check(
+            InstanceSpec("b", fmus["Tst3Ball"], interface="model-exchange",
+                         solver=SolverSettings(relative_tolerance=2.0))
+        )  # fmt: skip
+    with pytest.raises(ConnectionSpecError, match=r"shape mismatch.*Float64\[3\].*Float64"):
+        check(
+            InstanceSpec("a", fmus["Tst3Types"]),
+            InstanceSpec("b", fmus["Tst3Types"]),
+            connections=[Connection("a.a", "b.u")],
+        )
+    with pytest.raises(SetupError, match="expected a list of 3 values"):
+        check(InstanceSpec("t", fmus["Tst3Types"], parameters={"w": 1.0}))
+    with pytest.raises(SetupError, match=r"is Int32, expected an integer in \[-2147483648"):
+        check(InstanceSpec("t", fmus["Tst3Types"], parameters={"n": 2**40}))
+
+
+def test_fmi3_clocks_are_refused_naming_the_instance(fmus, tmp_path):
+    source = fmus["Tst3Types"]
+    target = tmp_path / "clocked.fmu"
+    with zipfile.ZipFile(source) as src, zipfile.ZipFile(target, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                data = data.replace(
+                    b"</ModelVariables>",
+                    b'<Clock name="tick" valueReference="999" causality="input" '
+                    b'variability="discrete"/></ModelVariables>',
+                )
+            dst.writestr(item, data)
+    with pytest.raises(SetupError, match="instance 'c' \\(clocked.fmu\\) has clocks \\(tick\\)"):
+        CoSimulation([InstanceSpec("c", target)], [], stop_time=1.0, base_step=0.1).check()
