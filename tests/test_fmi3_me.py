@@ -266,3 +266,82 @@ def test_fmi3_clocks_are_refused_naming_the_instance(fmus, tmp_path):
             dst.writestr(item, data)
     with pytest.raises(SetupError, match="instance 'c' \\(clocked.fmu\\) has clocks \\(tick\\)"):
         CoSimulation([InstanceSpec("c", target)], [], stop_time=1.0, base_step=0.1).check()
+
+
+# --- scenario files: interface and solver fields, info ---------------------------------------
+
+
+def write_ball_scenario(folder: Path, fmu: Path, extra: str) -> Path:
+    path = folder / "ball.toml"
+    path.write_text(
+        f"""
+[scenario]
+name = "ball"
+stop_time = 1.5
+base_step = 0.01
+
+[instances.ball]
+fmu = "{fmu}"
+{extra}
+"""
+    )
+    return path
+
+
+def test_toml_interface_and_solver_fields_run_the_me_instance(fmus, tmp_path):
+    from wmr_cosim.scenario import load
+
+    extra = 'interface = "model-exchange"\n[instances.ball.solver]\nrelative_tolerance = 1e-7\n'
+    scenario = load(write_ball_scenario(tmp_path, fmus["Tst3Ball"], extra))
+    inst = scenario.instances["ball"]
+    assert inst.interface == "model-exchange"
+    assert inst.solver == SolverSettings(relative_tolerance=1e-7)
+    with scenario.cosimulation() as sim:
+        assert sim.instance_kinds() == {"ball": ("3.0", "model-exchange")}
+        res = sim.run()
+    ref = fmpy.simulate_fmu(
+        str(fmus["Tst3Ball"]), fmi_type="ModelExchange", stop_time=1.5, output_interval=0.01,
+        relative_tolerance=1e-7, record_events=False,
+    )  # fmt: skip
+    np.testing.assert_allclose(column(res, "ball.h"), ref["h"], rtol=0, atol=1e-9)
+    # without the field the FMU's co-simulation interface is the default
+    plain = load(write_ball_scenario(tmp_path, fmus["Tst3Ball"], ""))
+    assert plain.cosimulation().instance_kinds() == {"ball": ("3.0", "co-simulation")}
+
+
+@pytest.mark.parametrize(
+    "extra, pattern",
+    [
+        (
+            'interface = "me"',
+            r"instances.ball.interface: expected one of co-simulation, model-exchange",
+        ),
+        (
+            'interface = "co-simulation"\n[instances.ball.solver]\nmethod = "cvode"',
+            "apply to interface",
+        ),
+        ("[instances.ball.solver]\nrtol = 1e-3", r"unknown field 'rtol'"),
+        ('[instances.ball.solver]\nmethod = "euler"', r"solver.method: expected one of cvode"),
+        ("[instances.ball.solver]\nmax_step = -1", r"solver.max_step: expected a positive"),
+    ],
+)
+def test_toml_interface_and_solver_errors_name_the_field(fmus, tmp_path, extra, pattern):
+    from wmr_cosim.errors import ScenarioError
+    from wmr_cosim.scenario import load
+
+    with pytest.raises(ScenarioError, match=pattern):
+        load(write_ball_scenario(tmp_path, fmus["Tst3Ball"], extra))
+
+
+def test_info_shows_fmi_version_and_interface(fmus, tmp_path):
+    extra = 'interface = "model-exchange"\n[instances.ball.solver]\nmax_step = 0.01\n'
+    path = write_ball_scenario(tmp_path, fmus["Tst3Ball"], extra)
+    proc = subprocess.run(
+        [sys.executable, "-m", "wmr_cosim.cli", "info", str(path)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "FMI 3.0 model-exchange" in proc.stdout
+    assert "solver cvode, relative tolerance 1e-05, max step 0.01 s" in proc.stdout

@@ -445,14 +445,20 @@ def test_load_errors_name_the_path(fmus, tmp_path):
         return None if filename.startswith("binaries/linux") else data
 
     cases = [
-        ("me.fmu", me_only, "no CoSimulation interface"),
-        ("v3.fmu", fmi3, "FMI version 3.0 is not supported"),
+        (
+            "me.fmu",
+            me_only,
+            "asks for interface 'co-simulation', but the FMU offers only model-exchange",
+        ),
+        ("v3.fmu", fmi3, r"no binary for this platform \(binaries/x86_64-linux/TstGain.so missing"),
         ("nobin.fmu", no_binary, "no binary for this platform"),
     ]
     for name, edit, pattern in cases:
         path = rewrite(name, edit)
         with pytest.raises(FMULoadError, match=f"{name}: .*{pattern}") as info:
-            CoSimulation([spec("x", path)], [], stop_time=1.0, base_step=0.1).check()
+            x = spec("x", path)
+            x.interface = "co-simulation"
+            CoSimulation([x], [], stop_time=1.0, base_step=0.1).check()
         assert info.value.path == path
 
 

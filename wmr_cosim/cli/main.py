@@ -114,6 +114,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
     with sim:
         sim.check()
         order = sim.execution_order()
+        kinds = sim.instance_kinds()
     print(f"scenario {scenario.name}: {scenario.description}")
     print(
         f"  time {scenario.start_time:g} .. {scenario.stop_time:g} s, base step "
@@ -122,7 +123,18 @@ def _cmd_info(args: argparse.Namespace) -> int:
     print("  instances:")
     for inst in scenario.instances.values():
         step = inst.step_multiple * scenario.base_step
-        print(f"    {inst.name:10s} {inst.fmu:24s} step {step:g} s ({inst.step_multiple} x base)")
+        version, interface = kinds[inst.name]
+        print(
+            f"    {inst.name:10s} {inst.fmu:24s} step {step:g} s ({inst.step_multiple} x base), "
+            f"FMI {version} {interface}"
+        )
+        if inst.solver is not None:
+            solver = inst.solver
+            max_step = "1/50 of the run" if solver.max_step is None else f"{solver.max_step:g} s"
+            print(
+                f"      solver {solver.method}, relative tolerance "
+                f"{solver.relative_tolerance:g}, max step {max_step}"
+            )
         for key, value in inst.parameters.items():
             print(f"      {key} = {value!r}")
     print("  connections:")

@@ -41,6 +41,7 @@ from wmr_cosim.engine.algorithms import (
 )
 from wmr_cosim.engine.instance import HotCalls, Instance, get_outputs, set_inputs
 from wmr_cosim.engine.master import CoSimulation
+from wmr_cosim.engine.model_description import element_count, interface_type
 from wmr_cosim.engine.options import (
     ESTIMATORS,
     FIXED_STEP_ALGORITHMS,
@@ -280,16 +281,22 @@ class Adaptive(Algorithm):
     def check_capabilities(self, plan: Plan) -> None:
         """Refuse instances that cannot be rolled back or stepped with a varying step."""
         for ip in plan.instances:
-            cs = ip.md.coSimulation
+            # a model-exchange instance is integrated by the master: any step will do, but
+            # its FMU must still be able to roll back
+            cs = interface_type(ip.md, ip.interface)
             what = f"instance '{ip.name}' ({ip.spec.fmu.name})"
+            prefix = "fmi3" if ip.fmi3 else "fmi2"
+            variable_step = ip.interface == "model-exchange" or bool(
+                cs.canHandleVariableCommunicationStepSize
+            )
             if not cs.canGetAndSetFMUstate:
                 raise SetupError(
-                    f"adaptive stepping rolls rejected steps back with fmi2GetFMUstate/"
-                    f"fmi2SetFMUstate, but {what} declares canGetAndSetFMUstate=false; "
+                    f"adaptive stepping rolls rejected steps back with {prefix}GetFMUstate/"
+                    f"{prefix}SetFMUstate, but {what} declares canGetAndSetFMUstate=false; "
                     "run this system with a fixed step (algorithm 'gauss-seidel' or 'jacobi')",
                     field="algorithm",
                 )
-            if ip.name not in self.grid.periods and not cs.canHandleVariableCommunicationStepSize:
+            if ip.name not in self.grid.periods and not variable_step:
                 raise SetupError(
                     f"adaptive stepping varies the communication step, but {what} declares "
                     "canHandleVariableCommunicationStepSize=false; run this system with a "
@@ -323,10 +330,11 @@ class Adaptive(Algorithm):
         owner: dict[int, tuple[Any, Any]] = {}  # slot -> (instance plan, variable)
         for ip in plan.instances:
             slot = ip.first_slot
-            for kind in ("Real", "Integer", "Boolean"):
+            for kind in ip.reads:  # the plan's layout: one slot per element
                 for v in ip.reads[kind]:
-                    owner[slot] = (ip, v)
-                    slot += 1
+                    for _ in range(element_count(v)):
+                        owner[slot] = (ip, v)
+                        slot += 1
         position = {name: i for i, name in enumerate(plan.order)}
         doubling = self.settings.estimator == "doubling"
         jacobi = self.settings.base_algorithm == "jacobi"
@@ -435,7 +443,7 @@ class Adaptive(Algorithm):
                 for hot in again
                 for slot in range(
                     hot.instance.plan.first_slot,
-                    hot.instance.plan.first_slot + sum(map(len, hot.instance.plan.reads.values())),
+                    hot.instance.plan.first_slot + hot.instance.plan.n_slots,
                 )
             ],
             dtype=np.intp,

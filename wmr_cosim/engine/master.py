@@ -164,6 +164,10 @@ class CoSimulation:
         """Instance names in the order Gauss-Seidel steps them (:mod:`wmr_cosim.engine.graph`)."""
         return self._plan()[0].order
 
+    def instance_kinds(self) -> dict[str, tuple[str, str]]:
+        """Instance name -> (FMI version, interface), as the run would load it."""
+        return {ip.name: (str(ip.md.fmiVersion), ip.interface) for ip in self._plan()[0].instances}
+
     def _algorithm(self) -> Algorithm:
         if isinstance(self.algorithm, Algorithm):
             return self.algorithm

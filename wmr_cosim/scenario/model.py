@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from wmr_cosim import build
+from wmr_cosim.engine.solver_options import SolverSettings
 from wmr_cosim.engine.sources import Source
 from wmr_cosim.errors import ScenarioError
 
@@ -35,6 +36,10 @@ class InstanceConfig:
     # which build of our component (see wmr_cosim.build.fmu_path); only for component names
     edition: str = "python"
     fmi_version: str = "2.0"
+    # "co-simulation" or "model-exchange" (None: co-simulation where the FMU has it)
+    interface: str | None = None
+    # the integrator of a model-exchange instance (None: the engine's defaults)
+    solver: SolverSettings | None = None
 
     @property
     def component(self) -> str | None:
@@ -186,6 +191,8 @@ class Scenario:
                 fmu=paths[i.name],
                 step_multiple=i.step_multiple,
                 parameters={i.ports.get(k, k): v for k, v in i.parameters.items()},
+                interface=i.interface,
+                solver=i.solver,
             )
             for i in self.instances.values()
         ]

@@ -22,6 +22,7 @@ from wmr_cosim.engine.options import (
 )
 from wmr_cosim.engine.sources import source_from_dict
 from wmr_cosim.errors import ScenarioError
+from wmr_cosim.scenario.interface import parse_interface, parse_solver
 from wmr_cosim.scenario.model import (
     COMPONENT_NAMES,
     EDITIONS,
@@ -47,6 +48,8 @@ _INSTANCE_KEYS = {
     "ports": dict,
     "edition": str,
     "fmi_version": str,
+    "interface": str,
+    "solver": dict,
 }
 _TOP_KEYS = {"scenario", "instances", "connections", "sources", "record", "plots"}
 _RECORD_KEYS = {"variables": list}
@@ -201,9 +204,14 @@ def parse_scenario(data: dict[str, Any], path: Path | None = None) -> Scenario:
                 raise ScenarioError(f"{where}.parameters.{key}: expected a finite number")
             if isinstance(value, int) and not -(2**63) <= value < 2**63:
                 raise ScenarioError(f"{where}.parameters.{key}: integer out of TOML's 64-bit range")
+            if isinstance(value, list) and all(
+                isinstance(v, int | float) and math.isfinite(v) for v in value
+            ):
+                continue  # an FMI 3.0 array parameter (row-major), checked against the FMU
             if not isinstance(value, int | float | str | bool):
                 raise ScenarioError(
-                    f"{where}.parameters.{key}: expected a number, boolean or string"
+                    f"{where}.parameters.{key}: expected a number, boolean, string or a list "
+                    "of numbers (an FMI 3.0 array)"
                 )
         ports = _parse_ports(table.get("ports", {}), f"{where}.ports")
         edition = _check_type(table.get("edition", "python"), str, f"{where}.edition")
@@ -219,8 +227,10 @@ def parse_scenario(data: dict[str, Any], path: Path | None = None) -> Scenario:
                 f"{where}: 'edition' and 'fmi_version' choose a build of one of our components "
                 f"({', '.join(COMPONENT_NAMES)}); {fmu!r} is a path to an FMU file"
             )
+        interface = parse_interface(table.get("interface"), where)
+        solver = parse_solver(table.get("solver"), interface, where)
         instances[name] = InstanceConfig(
-            name, fmu, multiple, dict(params), ports, edition, fmi_version
+            name, fmu, multiple, dict(params), ports, edition, fmi_version, interface, solver
         )
 
     # a table "instance.input" = "instance.output" (each input fed once by construction), or a
