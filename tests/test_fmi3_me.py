@@ -39,7 +39,9 @@ def fmus(tmp_path_factory: pytest.TempPathFactory, helper_fmus: dict[str, Path])
         "import sys\n"
         "from pythonfmu3.builder import FmuBuilder\n"
         "for script in sys.argv[2:]:\n"
-        "    print(FmuBuilder.build_FMU(script, dest=sys.argv[1], needsExecutionTool='false'))\n"
+        "    print(FmuBuilder.build_FMU(script, dest=sys.argv[1], needsExecutionTool='false',\n"
+        "                               canGetAndSetFMUState='true',\n"
+        "                               canHandleVariableCommunicationStepSize='true'))\n"
     )
     scripts = [str(SOURCES3 / "tst3_types.py"), str(SOURCES3 / "tst3_ball.py")]
     done = subprocess.run(
@@ -345,3 +347,63 @@ def test_info_shows_fmi_version_and_interface(fmus, tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "FMI 3.0 model-exchange" in proc.stdout
     assert "solver cvode, relative tolerance 1e-05, max step 0.01 s" in proc.stdout
+
+
+# --- the other run paths: adaptive steps (rollback of an ME instance), isolation ------------
+
+
+@pytest.mark.skipif(not shutil.which("gcc"), reason="needs gcc for the C test FMU")
+def test_adaptive_master_rolls_back_an_me_instance_and_stays_on_the_solution(fmus):
+    from scipy.integrate import solve_ivp
+
+    from wmr_cosim.engine.adaptive import AdaptiveCoSimulation, AdaptiveSettings
+
+    # a loop of an FMI 3.0 CS integrator and the FMI 2.0 ME oscillator: x3' = x, u = x3
+    sim = AdaptiveCoSimulation(
+        [
+            InstanceSpec("t3", fmus["Tst3Types"]),
+            InstanceSpec(
+                "osc",
+                fmus["Tst2Oscillator"],
+                parameters={"t_switch": 5.0},
+                solver=SolverSettings(relative_tolerance=1e-9, max_step=0.01),
+            ),
+        ],  # fmt: skip
+        [Connection("t3.x", "osc.u"), Connection("osc.x", "t3.u")],
+        stop_time=1.0,
+        base_step=0.01,
+        record_interval=0.1,
+        adaptive=AdaptiveSettings(tolerance=1e-6, min_step=0.001, max_step=0.1, initial_step=0.1),
+    )
+    res = sim.run()
+    steps = sim.steps
+    assert steps is not None and (np.asarray(steps["accepted"]) == 0).any()  # rolled back
+    exact = solve_ivp(
+        lambda t, y: [y[1], -4.0 * y[0] - 0.5 * y[1] + y[2], y[0]], (0, 1), [1.0, 0.0, 0.0],
+        rtol=1e-11, atol=1e-12, dense_output=True,
+    ).sol(column(res, "time"))  # fmt: skip
+    # the coupling holds each input over a macro step, a global error of about 0.16 H here
+    # (fixed steps: 1.6e-3 at H = 0.01, 1.5e-4 at 0.001); the steps this tolerance takes are
+    # about 0.002 s, and a broken rollback would leave the rejected steps' error in the rows
+    np.testing.assert_allclose(column(res, "osc.x"), exact[0], rtol=0, atol=3e-4)
+    np.testing.assert_allclose(column(res, "t3.x"), exact[2], rtol=0, atol=1e-3)  # its integral
+
+
+def test_isolated_run_of_fmi3_cs_and_me_instances_gives_the_same_rows(fmus):
+    from wmr_cosim.engine.isolate import run_isolated
+
+    def sim() -> CoSimulation:
+        return CoSimulation(
+            [
+                InstanceSpec("ball", fmus["Tst3Ball"], interface="model-exchange"),
+                InstanceSpec("t", fmus["Tst3Types"]),
+            ],
+            [Connection("ball.h", "t.u")],
+            stop_time=1.0,
+            base_step=0.01,
+        )
+
+    here, there = sim().run(), run_isolated(sim(), timeout=300)
+    assert here.names == there.names
+    for name in here.names:
+        np.testing.assert_array_equal(column(here, name), column(there, name))

@@ -61,10 +61,6 @@ class Tst3Types(Fmi3Slave):
             Float64("w", causality=Fmi3Causality.input, start=np.zeros(3),
                     dimensions=[Dimension(start="3")])
         )
-        # pythonfmu3 0.3.4 sets arrays with np.reshape(v, newshape=...), a keyword NumPy 2.4
-        # removed; set this array without it
-        w = next(v for v in self.vars.values() if v.name == "w")
-        w.setter = lambda values: setattr(self, "w", np.reshape(np.asarray(values, float), (3,)))
         for name in ("x", "y"):
             self.register_variable(
                 Float64(name, causality=Fmi3Causality.output, initial=Fmi3Initial.exact, start=0.0)
@@ -81,6 +77,16 @@ class Tst3Types(Fmi3Slave):
             Boolean("positive", causality=Fmi3Causality.output, variability=Fmi3Variability.discrete,
                     initial=Fmi3Initial.exact, start=False)
         )
+
+    def register_variable(self, var, **kwargs):
+        super().register_variable(var, **kwargs)
+        if getattr(var, "dimensions", None):
+            # pythonfmu3 0.3.4 sets arrays with np.reshape(v, newshape=...), a keyword that
+            # NumPy 2.4 removed (fmi3Set and state restore fail); set them without it
+            name = var.local_name
+            var.setter = lambda values: setattr(
+                self, name, np.reshape(np.asarray(values), getattr(self, name).shape)
+            )
 
     def _outputs(self):
         sign = -1.0 if self.flip else 1.0

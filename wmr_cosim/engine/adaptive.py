@@ -285,14 +285,16 @@ class Adaptive(Algorithm):
             # its FMU must still be able to roll back
             cs = interface_type(ip.md, ip.interface)
             what = f"instance '{ip.name}' ({ip.spec.fmu.name})"
-            prefix = "fmi3" if ip.fmi3 else "fmi2"
+            get_set = (
+                "fmi3GetFMUState/fmi3SetFMUState" if ip.fmi3 else "fmi2GetFMUstate/fmi2SetFMUstate"
+            )
             variable_step = ip.interface == "model-exchange" or bool(
                 cs.canHandleVariableCommunicationStepSize
             )
             if not cs.canGetAndSetFMUstate:
                 raise SetupError(
-                    f"adaptive stepping rolls rejected steps back with {prefix}GetFMUstate/"
-                    f"{prefix}SetFMUstate, but {what} declares canGetAndSetFMUstate=false; "
+                    f"adaptive stepping rolls rejected steps back with {get_set}, but {what} "
+                    "declares canGetAndSetFMUstate=false; "
                     "run this system with a fixed step (algorithm 'gauss-seidel' or 'jacobi')",
                     field="algorithm",
                 )
