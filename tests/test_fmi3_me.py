@@ -407,3 +407,78 @@ def test_isolated_run_of_fmi3_cs_and_me_instances_gives_the_same_rows(fmus):
     assert here.names == there.names
     for name in here.names:
         np.testing.assert_array_equal(column(here, name), column(there, name))
+
+
+# --- SSP: FMI 3.0 components and the interface choice survive export and import ------------
+
+
+def test_ssp_round_trip_carries_fmi3_components_interface_and_solver(fmus, tmp_path):
+    from wmr_cosim.scenario import load
+    from wmr_cosim.scenario.ssp import export_ssp, load_ssp
+
+    path = tmp_path / "mixed.toml"
+    path.write_text(
+        f"""
+[scenario]
+name = "mixed"
+stop_time = 1.0
+base_step = 0.01
+
+[instances.ball]
+fmu = "{fmus["Tst3Ball"]}"
+interface = "model-exchange"
+[instances.ball.solver]
+relative_tolerance = 1e-6
+max_step = 0.02
+
+[instances.t]
+fmu = "{fmus["Tst3Types"]}"
+parameters = {{ n = 5, label = "x", flip = true }}
+
+[instances.integ]
+fmu = "{fmus["tst_integrator"]}"
+
+[connections]
+"t.u" = "ball.h"
+"integ.u" = "t.y"
+"""
+    )
+    original = load(path)
+    ssp = export_ssp(original, tmp_path / "mixed.ssp")
+    back = load_ssp(ssp, extract_dir=tmp_path / "x")
+    assert back.instances["ball"].interface == "model-exchange"
+    assert back.instances["ball"].solver == SolverSettings(relative_tolerance=1e-6, max_step=0.02)
+    assert back.instances["t"].interface == "co-simulation"
+    assert back.instances["t"].parameters == {"n": 5, "label": "x", "flip": True}
+    a, b = original.cosimulation().run(), back.cosimulation().run()
+    assert a.names == b.names
+    for name in a.names:
+        np.testing.assert_array_equal(column(a, name), column(b, name))
+
+
+def test_ssp_export_refuses_an_array_connection_naming_it(fmus, tmp_path):
+    from wmr_cosim.errors import ScenarioError
+    from wmr_cosim.scenario import load
+    from wmr_cosim.scenario.ssp import export_ssp
+
+    path = tmp_path / "arrays.toml"
+    path.write_text(
+        f"""
+[scenario]
+name = "arrays"
+stop_time = 1.0
+base_step = 0.1
+
+[instances.a]
+fmu = "{fmus["Tst3Types"]}"
+[instances.b]
+fmu = "{fmus["Tst3Types"]}"
+
+[connections]
+"b.w" = "a.a"
+"""
+    )
+    with pytest.raises(
+        ScenarioError, match="a.a is an FMI 3.0 array; SSP 1.0 connectors are scalar"
+    ):
+        export_ssp(load(path), tmp_path / "arrays.ssp")

@@ -425,7 +425,7 @@ def _component(root, name):
         (lambda r: _component(r, "path").set("source", "resources/none.fmu"), "no such file"),
         (
             lambda r: _component(r, "path").set("implementation", "ModelExchange"),
-            "co-simulation FMUs only",
+            "implementation ModelExchange, but the FMU PathController.fmu has no ModelExchange",
         ),
         (
             lambda r: _component(r, "path").set("type", "application/x-ssp-definition"),

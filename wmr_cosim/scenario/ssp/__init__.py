@@ -24,7 +24,7 @@ Connectors are written for every output and parameter and for the inputs that ar
 an unconnected input must not be a connector there).
 
 Import (:func:`load_ssp`; ``wmr-cosim run FILE.ssp``) reads any SSP 1.0 system of
-co-simulation FMUs into a :class:`~wmr_cosim.scenario.Scenario`: nested systems are
+FMI 2.0 or 3.0 FMUs into a :class:`~wmr_cosim.scenario.Scenario`: nested systems are
 flattened (instance ``sub_comp`` for component ``comp`` in system ``sub``, connections traced
 through the system connectors), parameter bindings are applied at component and system level
 (inline, ``.ssv``, ``prefix``, parameter mappings with linear transformations, unit
@@ -32,8 +32,13 @@ conversion of parameter values, higher levels taking precedence as the standard 
 default experiment gives start and stop time. The base step comes from our annotation, else
 from the OSP annotation, else from the smallest FMU default step size. Not supported (a
 :class:`~wmr_cosim.errors.ScenarioError` says so): signal dictionaries, components that are
-SSDs or SSPs, model-exchange implementations, connections that transform values or convert
-units.
+SSDs or SSPs, connections that transform values or convert units, FMI 3.0 array connectors
+(SSP 1.0 connectors are scalar).
+
+FMI 2.0 and 3.0 components alike: FMI 3.0 Float64/Float32 connectors are written and read as
+``ssc:Real``, its integer types as ``ssc:Integer``. A component's ``implementation``
+(``CoSimulation``, ``ModelExchange``; ``any`` for the default) is the scenario's
+``interface``; a model-exchange instance's solver settings are in our annotation.
 
 An SSP archive is untrusted input: an archive with an entry that would be written outside the
 extraction folder (absolute path, ``..``, a drive letter, a symbolic link) is rejected whole;

@@ -15,6 +15,7 @@ from typing import Any
 from lxml import etree
 
 from wmr_cosim.errors import ScenarioError
+from wmr_cosim.scenario.interface import solver_table
 from wmr_cosim.scenario.model import Scenario
 from wmr_cosim.scenario.ssp.schema import (
     BASE_UNITS,
@@ -30,6 +31,7 @@ from wmr_cosim.scenario.ssp.schema import (
     qname,
     schema_errors,
 )
+from wmr_cosim.scenario.ssp.types import INTERFACE_IMPLEMENTATION, is_array, ssp_type
 
 
 def _float_text(value: float) -> str:
@@ -46,24 +48,30 @@ def unit_of(mv: Any) -> str | None:
 
 def _connector_type(parent: etree._Element, mv: Any) -> None:
     """The ssc type element of a connector (none for Enumeration/Binary: left to the FMU)."""
-    if mv.type == "Real":
+    kind = ssp_type(mv)
+    if kind == "Real":
         attrib = {"unit": unit_of(mv)} if unit_of(mv) else {}
         etree.SubElement(parent, qname("ssc", "Real"), attrib)
-    elif mv.type in ("Integer", "Boolean", "String"):
-        etree.SubElement(parent, qname("ssc", mv.type))
+    elif kind in ("Integer", "Boolean", "String"):
+        etree.SubElement(parent, qname("ssc", kind))
 
 
 def _parameter_value(parent: etree._Element, mv: Any, value: Any, where: str) -> None:
-    if mv.type == "Real":
+    kind = ssp_type(mv)
+    if is_array(mv):
+        raise ScenarioError(
+            f"{mv.name} is an FMI 3.0 array; SSP 1.0 parameter values are scalar", field=where
+        )
+    if kind == "Real":
         attrib = {"value": _float_text(value)}
         if unit_of(mv):
             attrib["unit"] = unit_of(mv)
         etree.SubElement(parent, qname("ssv", "Real"), attrib)
-    elif mv.type in ("Integer", "Enumeration"):
+    elif kind in ("Integer", "Enumeration"):
         etree.SubElement(parent, qname("ssv", "Integer"), {"value": str(int(value))})
-    elif mv.type == "Boolean":
+    elif kind == "Boolean":
         etree.SubElement(parent, qname("ssv", "Boolean"), {"value": "true" if value else "false"})
-    elif mv.type == "String":
+    elif kind == "String":
         etree.SubElement(parent, qname("ssv", "String"), {"value": str(value)})
     else:
         raise ScenarioError(f"cannot write a {mv.type} value to SSP", field=where)
@@ -94,7 +102,7 @@ def _parameter_set(name: str, entries: list[tuple[Any, Any]], units: dict[str, A
     for mv, value in entries:
         p = etree.SubElement(params, qname("ssv", "Parameter"), {"name": mv.name})
         _parameter_value(p, mv, value, f"{where}.{mv.name}")
-        if mv.type == "Real" and unit_of(mv) and unit_of(mv) not in used_units:
+        if ssp_type(mv) == "Real" and unit_of(mv) and unit_of(mv) not in used_units:
             used_units.append(unit_of(mv))
     if used_units:
         unit_defs = etree.SubElement(pset, qname("ssv", "Units"))
@@ -158,6 +166,7 @@ def export_ssp(
     path = Path(path)
     sim = scenario.cosimulation(fmu_dir=fmu_dir, rebuild=rebuild)
     sim.check()  # raises a WmrCosimError for anything the master would refuse
+    kinds = sim.instance_kinds()  # name -> (FMI version, interface the run uses)
     mds = {spec.name: fmpy.read_model_description(str(spec.fmu), validate=False)
            for spec in sim.instances}  # fmt: skip
     variables = {name: {v.name: v for v in md.modelVariables} for name, md in mds.items()}
@@ -168,6 +177,7 @@ def export_ssp(
             units.setdefault(unit.name, unit.baseUnit)
 
     connected_inputs = {c.target for c in sim.connections}
+    connected_names = connected_inputs | {c.source for c in sim.connections}
     start_values: dict[str, dict[str, Any]] = {
         spec.name: dict(spec.parameters) for spec in sim.instances
     }
@@ -221,7 +231,7 @@ def export_ssp(
                 "name": spec.name,
                 "type": FMU_TYPE,
                 "source": resources[spec.fmu.resolve()],
-                "implementation": "CoSimulation",
+                "implementation": INTERFACE_IMPLEMENTATION[kinds[spec.name][1]],
             },
         )
         connectors = etree.SubElement(comp, qname("ssd", "Connectors"))
@@ -231,11 +241,19 @@ def export_ssp(
                 continue
             if kind == "input" and f"{spec.name}.{mv.name}" not in connected_inputs:
                 continue
+            if is_array(mv):
+                if f"{spec.name}.{mv.name}" in connected_names:
+                    raise ScenarioError(
+                        f"{spec.name}.{mv.name} is an FMI 3.0 array; SSP 1.0 connectors are "
+                        "scalar, so its connection cannot be exported",
+                        field="connections",
+                    )
+                continue  # no SSP 1.0 connector for an array
             conn = etree.SubElement(
                 connectors, qname("ssd", "Connector"), {"name": mv.name, "kind": kind}
             )
             _connector_type(conn, mv)
-            if mv.type == "Real" and unit_of(mv):
+            if ssp_type(mv) == "Real" and unit_of(mv):
                 used_units.add(unit_of(mv))
         entries = [
             (variables[spec.name][name], value) for name, value in start_values[spec.name].items()
@@ -326,6 +344,8 @@ def export_ssp(
         component = scenario.instances[spec.name].component
         if component:
             attrib["component"] = component
+        if spec.solver is not None:
+            attrib["solver"] = json.dumps(solver_table(spec.solver))
         etree.SubElement(wmr, f"{{{WMR_NS}}}Instance", attrib)
     for name in sim.record or []:
         etree.SubElement(wmr, f"{{{WMR_NS}}}Record", {"variable": name})

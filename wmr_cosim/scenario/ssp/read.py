@@ -35,6 +35,7 @@ from wmr_cosim.scenario.ssp.schema import (
     parse_xml,
     schema_errors,
 )
+from wmr_cosim.scenario.ssp.types import IMPLEMENTATIONS, ssp_type
 from wmr_cosim.scenario.toml import parse_scenario
 
 
@@ -162,9 +163,12 @@ class _Loader:
                 "SSDs and SSPs are not)",
                 where,
             )
-        if element.get("implementation", "any") == "ModelExchange":
+        implementation = element.get("implementation", "any")
+        if implementation not in ("any", *IMPLEMENTATIONS):
             raise self.error(
-                "implementation ModelExchange: the master runs co-simulation FMUs only", where
+                f"implementation {implementation!r} is not supported (any, CoSimulation or "
+                "ModelExchange)",
+                where,
             )
         member = self.package.resolve(element.get("source", ""), f"{where}.source")
         fmu = self.package.extract(member, self.dest)
@@ -174,6 +178,19 @@ class _Loader:
             raise FMULoadError(
                 f"component {where}: cannot read the FMU's model description: {exc}", path=fmu
             ) from exc
+        interface = IMPLEMENTATIONS.get(implementation)
+        if interface == "model-exchange" and md.modelExchange is None:
+            raise self.error(
+                f"implementation ModelExchange, but the FMU {fmu.name} has no ModelExchange "
+                "interface",
+                where,
+            )
+        if interface == "co-simulation" and md.coSimulation is None:
+            raise self.error(
+                f"implementation CoSimulation, but the FMU {fmu.name} has no CoSimulation "
+                "interface",
+                where,
+            )
         variables = {v.name: v for v in md.modelVariables}
         instance = "_".join((*path, name)).replace(".", "_")
         if instance in self.instances:
@@ -210,7 +227,7 @@ class _Loader:
         typed = [e for e in c if isinstance(e.tag, str) and etree.QName(e).localname in TYPES]
         if typed:
             declared = etree.QName(typed[0]).localname
-            fmu_type = mv.type
+            fmu_type = ssp_type(mv)
             if declared != fmu_type:
                 raise self.error(
                     f"connector type {declared} differs from the FMU variable's type {fmu_type}",
@@ -565,7 +582,9 @@ class _Loader:
         return out
 
     def _typed(self, value: _Value, mv: Any, comp: _Component, where: str) -> Any:
-        kind = mv.type
+        kind = ssp_type(mv)
+        if kind == "Integer" and mv.type == "Enumeration":
+            kind = "Enumeration"
         if kind == "Real":
             if value.type not in ("Real", "Integer"):
                 raise self.error(f"{value.type} value for a Real variable", where)
@@ -641,8 +660,15 @@ class _Loader:
             log.info("%s: base step %g s from the FMUs' default experiments", self.path, base_step)
 
         multiples = {}
+        solvers: dict[str, Any] = {}
         if wmr is not None:
             for inst in wmr.findall(f"{{{WMR_NS}}}Instance", NS):
+                if inst.get("solver"):
+                    where = f"wmr-cosim annotation, instance {inst.get('name')} solver"
+                    try:
+                        solvers[inst.get("name")] = json.loads(inst.get("solver"))
+                    except ValueError as err:
+                        raise self.error(f"not a JSON table: {err}", where) from None
                 try:
                     multiples[inst.get("name")] = int(inst.get("stepMultiple", "1"))
                 except ValueError:
@@ -666,6 +692,11 @@ class _Loader:
                 "step_multiple": multiple or 1,
                 "parameters": self._parameters(comp),
             }
+            interface = IMPLEMENTATIONS.get(comp.element.get("implementation", "any"))
+            if interface is not None:
+                instances[comp.instance]["interface"] = interface
+            if comp.instance in solvers:
+                instances[comp.instance]["solver"] = solvers[comp.instance]
 
         name = (wmr.get("name") if wmr is not None else None) or root.get("name") or "ssp"
         head: dict[str, Any] = {
