@@ -8,11 +8,11 @@ use the model-exchange one, integrated by the master's solver and by fmpy's simu
 
 from pythonfmu3 import (
     CoSimulation,
+    Float64,
     Fmi3Causality,
     Fmi3Initial,
     Fmi3SlaveBase,
     Fmi3Variability,
-    Float64,
     ModelExchange,
 )
 from pythonfmu3.modelexchange import Fmi3UpdateDiscreteStatesResult
@@ -30,29 +30,53 @@ class Tst3Ball(Fmi3SlaveBase, ModelExchange, CoSimulation):
         self.g = 9.81
         self.e = 0.7
         self.register_variable(
-            Float64("time", causality=Fmi3Causality.independent, variability=Fmi3Variability.continuous)
+            Float64(
+                "time", causality=Fmi3Causality.independent, variability=Fmi3Variability.continuous
+            )
         )
         self.register_variable(
-            Float64("h", causality=Fmi3Causality.output, start=1.0, variability=Fmi3Variability.continuous,
-                    initial=Fmi3Initial.exact),
+            Float64(
+                "h",
+                causality=Fmi3Causality.output,
+                start=1.0,
+                variability=Fmi3Variability.continuous,
+                initial=Fmi3Initial.exact,
+            ),
             has_event_indicator=True,
         )
         self.register_variable(
-            Float64("der_h", causality=Fmi3Causality.local, variability=Fmi3Variability.continuous,
-                    derivative=1)
+            Float64(
+                "der_h",
+                causality=Fmi3Causality.local,
+                variability=Fmi3Variability.continuous,
+                derivative=1,
+            )
         )
         self.register_variable(
-            Float64("v", causality=Fmi3Causality.output, start=0.0, variability=Fmi3Variability.continuous,
-                    initial=Fmi3Initial.exact)
+            Float64(
+                "v",
+                causality=Fmi3Causality.output,
+                start=0.0,
+                variability=Fmi3Variability.continuous,
+                initial=Fmi3Initial.exact,
+            )
         )
         self.register_variable(
-            Float64("der_v", causality=Fmi3Causality.local, variability=Fmi3Variability.continuous,
-                    derivative=3)
+            Float64(
+                "der_v",
+                causality=Fmi3Causality.local,
+                variability=Fmi3Variability.continuous,
+                derivative=3,
+            )
         )
         for name in ("g", "e"):
             self.register_variable(
-                Float64(name, causality=Fmi3Causality.parameter, variability=Fmi3Variability.fixed,
-                        start=getattr(self, name))
+                Float64(
+                    name,
+                    causality=Fmi3Causality.parameter,
+                    variability=Fmi3Variability.fixed,
+                    start=getattr(self, name),
+                )
             )
 
     def get_continuous_state_derivatives(self):

@@ -10,11 +10,11 @@ import numpy as np
 from pythonfmu3 import (
     Boolean,
     Dimension,
+    Float64,
     Fmi3Causality,
     Fmi3Initial,
     Fmi3Slave,
     Fmi3Variability,
-    Float64,
     Int32,
     String,
 )
@@ -38,44 +38,79 @@ class Tst3Types(Fmi3Slave):
         self.count = 0
         self.positive = False
         self.register_variable(
-            Float64("time", causality=Fmi3Causality.independent, variability=Fmi3Variability.continuous)
+            Float64(
+                "time", causality=Fmi3Causality.independent, variability=Fmi3Variability.continuous
+            )
         )
         for name in ("k", "gain"):
             self.register_variable(
-                Float64(name, causality=Fmi3Causality.parameter, variability=Fmi3Variability.fixed,
-                        start=getattr(self, name))
+                Float64(
+                    name,
+                    causality=Fmi3Causality.parameter,
+                    variability=Fmi3Variability.fixed,
+                    start=getattr(self, name),
+                )
             )
         self.register_variable(
-            Int32("n", causality=Fmi3Causality.parameter, variability=Fmi3Variability.fixed, start=3)
+            Int32(
+                "n", causality=Fmi3Causality.parameter, variability=Fmi3Variability.fixed, start=3
+            )
         )
         self.register_variable(
-            Boolean("flip", causality=Fmi3Causality.parameter, variability=Fmi3Variability.fixed,
-                    start=False)
+            Boolean(
+                "flip",
+                causality=Fmi3Causality.parameter,
+                variability=Fmi3Variability.fixed,
+                start=False,
+            )
         )
         self.register_variable(
-            String("label", causality=Fmi3Causality.parameter, variability=Fmi3Variability.fixed,
-                   start="none")
+            String(
+                "label",
+                causality=Fmi3Causality.parameter,
+                variability=Fmi3Variability.fixed,
+                start="none",
+            )
         )
         self.register_variable(Float64("u", causality=Fmi3Causality.input, start=0.0))
         self.register_variable(
-            Float64("w", causality=Fmi3Causality.input, start=np.zeros(3),
-                    dimensions=[Dimension(start="3")])
+            Float64(
+                "w",
+                causality=Fmi3Causality.input,
+                start=np.zeros(3),
+                dimensions=[Dimension(start="3")],
+            )
         )
         for name in ("x", "y"):
             self.register_variable(
                 Float64(name, causality=Fmi3Causality.output, initial=Fmi3Initial.exact, start=0.0)
             )
         self.register_variable(
-            Float64("a", causality=Fmi3Causality.output, initial=Fmi3Initial.exact,
-                    start=np.zeros(3), dimensions=[Dimension(start="3")])
+            Float64(
+                "a",
+                causality=Fmi3Causality.output,
+                initial=Fmi3Initial.exact,
+                start=np.zeros(3),
+                dimensions=[Dimension(start="3")],
+            )
         )
         self.register_variable(
-            Int32("count", causality=Fmi3Causality.output, variability=Fmi3Variability.discrete,
-                  initial=Fmi3Initial.exact, start=0)
+            Int32(
+                "count",
+                causality=Fmi3Causality.output,
+                variability=Fmi3Variability.discrete,
+                initial=Fmi3Initial.exact,
+                start=0,
+            )
         )
         self.register_variable(
-            Boolean("positive", causality=Fmi3Causality.output, variability=Fmi3Variability.discrete,
-                    initial=Fmi3Initial.exact, start=False)
+            Boolean(
+                "positive",
+                causality=Fmi3Causality.output,
+                variability=Fmi3Variability.discrete,
+                initial=Fmi3Initial.exact,
+                start=False,
+            )
         )
 
     def register_variable(self, var, **kwargs):
@@ -91,7 +126,9 @@ class Tst3Types(Fmi3Slave):
     def _outputs(self):
         sign = -1.0 if self.flip else 1.0
         self.y = sign * self.gain * self.x
-        self.a = np.array([self.w[0] + self.w[1], self.w[0] - self.w[1], self.n * self.x + self.w[2]])
+        self.a = np.array(
+            [self.w[0] + self.w[1], self.w[0] - self.w[1], self.n * self.x + self.w[2]]
+        )
         self.positive = bool(self.x > 0.0)
 
     def exit_initialization_mode(self):
