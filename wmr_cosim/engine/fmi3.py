@@ -301,9 +301,21 @@ class Instance3(FMI3Calls, Instance):
             )
             last = ctypes.pointer(self._last_time)
 
-        def step(c: Any, t: float, h: float, no_set_prior: int) -> int:
-            status = do_step(c, t, h, bool(no_set_prior), event, terminate, early, last)
-            if flags[1]:
+        def step(
+            c: Any,
+            t: float,
+            h: float,
+            no_set_prior: int,
+            _f: Any = do_step,
+            _e: Any = event,
+            _t: Any = terminate,
+            _r: Any = early,
+            _l: Any = last,
+            _flags: Any = flags,
+        ) -> int:
+            # (the pointers are default arguments: locals are the cheapest lookups)
+            status = _f(c, t, h, no_set_prior, _e, _t, _r, _l)
+            if _flags[1]:
                 raise self.error(
                     "the FMU asked to terminate the simulation (fmi3DoStep set "
                     "terminateSimulation)",
