@@ -162,8 +162,8 @@ class ModelExchangeCalls:
         if self.solver is None:
             self.solver = self._make_solver(t)
             self.time = t
-            self._held = list(self.in_real_buf)
-        held = list(self.in_real_buf)
+            self._held = list(self.in_real_buf) if self.in_real_n else None
+        held = list(self.in_real_buf) if self.in_real_n else None
         # (t + h of the last step and the algorithm's t0 + n * h may differ in the last bit)
         if not math.isclose(t, self.time, rel_tol=1e-12, abs_tol=1e-15):
             # a rollback restored the FMU's state at t
