@@ -57,6 +57,11 @@ SECTIONS: list[tuple[str, str, list[str] | None]] = [
         ["CoSimulation", "InstanceSpec", "Connection"],
     ),
     (
+        "Model-exchange solver settings: `wmr_cosim.engine.solver_options`",
+        "wmr_cosim.engine.solver_options",
+        ["SolverSettings", "SOLVER_METHODS"],
+    ),
+    (
         "The algorithm seam: `wmr_cosim.engine.algorithms`",
         "wmr_cosim.engine.algorithms",
         ["Algorithm", "RunContext", "FixedStep", "step_groups", "Housekeeping"],
