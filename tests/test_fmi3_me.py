@@ -482,3 +482,22 @@ fmu = "{fmus["Tst3Types"]}"
         ScenarioError, match="a.a is an FMI 3.0 array; SSP 1.0 connectors are scalar"
     ):
         export_ssp(load(path), tmp_path / "arrays.ssp")
+
+
+def test_solver_failure_stops_a_fixed_step_run_naming_the_instance_and_keeps_rows(fmus):
+    from wmr_cosim.errors import FMUError
+
+    sim = CoSimulation(
+        [InstanceSpec("ball", fmus["Tst3Ball"], interface="model-exchange",
+                      solver=SolverSettings(max_num_steps=1, max_step=1e-4))],
+        [],
+        stop_time=1.0,
+        base_step=0.01,
+    )  # fmt: skip
+    with pytest.raises(
+        FMUError, match=r"instance 'ball' .*integration \(CVode\) returned discard"
+    ) as info:
+        sim.run()
+    assert "CVode failed between t=0.0" in str(info.value)
+    assert info.value.call == "integration (CVode)"
+    assert info.value.result is not None and len(info.value.result["time"]) == 1  # the t0 row

@@ -74,6 +74,14 @@ class FMI3Calls:
     all FMI 3.0 types and arrays, buffers and the Float64 hot-call wrappers."""
 
     TERMINATE = "fmi3Terminate"
+    CALL_NAMES = {
+        "fmi2SetReal": "fmi3SetFloat64",
+        "fmi2GetReal": "fmi3GetFloat64",
+        "fmi2DoStep": "fmi3DoStep",
+        "fmi2GetFMUstate": "fmi3GetFMUState",
+        "fmi2SetFMUstate": "fmi3SetFMUState",
+        "fmi2FreeFMUstate": "fmi3FreeFMUState",
+    }
     COMMON_FUNCTIONS: tuple[str, ...] = (
         "fmi3EnterInitializationMode",
         "fmi3ExitInitializationMode",

@@ -500,10 +500,14 @@ class Instance:
             text += "; the FMU logged nothing"
         return FMUError(text, instance=self.name, time=t, call=call, status=status, log=recent)
 
+    #: what the algorithms' FMI 2.0 call names are called for this kind of instance
+    CALL_NAMES: dict[str, str] = {}
+
     def check(self, status: int, call: str, t: float, context: str = "") -> None:
         """Raise FMUError unless ``status`` is OK or warning (warnings are logged)."""
         if status == OK:
             return
+        call = self.CALL_NAMES.get(call, call)
         if status == WARNING:
             # Log the first warning of each call; a warning every step would drown the log.
             count = self.warnings[call] = self.warnings.get(call, 0) + 1
@@ -522,6 +526,11 @@ class Instance:
         what = f"{call}{context} returned {label}"
         if status == DISCARD and call in ("fmi2DoStep", "fmi3DoStep"):
             what += " (the FMU discarded the step; the master does not retry with a smaller one)"
+        elif status == DISCARD and call.startswith("integration"):
+            what += (
+                " (the solver gave up on this step; try a smaller base step, other "
+                "[instances.NAME.solver] settings, or the adaptive algorithm)"
+            )
         raise self.error(what, call, t, status=label)
 
     def call(self, name: str, t: float, *args: Any) -> None:

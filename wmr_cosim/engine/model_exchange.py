@@ -187,7 +187,9 @@ class ModelExchangeCalls:
             try:
                 state_event, _roots, time = self.solver.step(time, target)
             except RuntimeError as exc:  # CVode gave up (too many steps, convergence, ...)
-                self.messages.append(f"[solver] {exc}")
+                self.messages.append(
+                    f"[solver] CVode failed between t={time!r} and t={target!r}: {exc}"
+                )
                 self.time = math.nan
                 return DISCARD
             self._fmu_call("setTime", time, fmu.setTime, time)
@@ -224,11 +226,16 @@ class ModelExchangeCalls:
         return get, restore, free
 
 
+# the step of a model-exchange instance is the master's integration, not an FMI call
+_INTEGRATION = "integration (CVode)"
+
+
 class ModelExchange2(ModelExchangeCalls, Instance):
     """A running FMI 2.0 model-exchange instance (see the module docstring)."""
 
     FUNCTIONS = tuple(n for n in Instance.FUNCTIONS if n != "fmi2DoStep")
     HOT_NAMES = ("fmi2SetReal", None, "fmi2GetReal")
+    CALL_NAMES = {"fmi2DoStep": _INTEGRATION}
     EVENT_UPDATE = "fmi2NewDiscreteStates"
 
     def __init__(self, plan: Any, base_step: float, duration: float):
@@ -259,6 +266,7 @@ class ModelExchange3(ModelExchangeCalls, FMI3Calls, Instance):
 
     FUNCTIONS = FMI3Calls.COMMON_FUNCTIONS
     HOT_NAMES = ("fmi3SetFloat64", None, "fmi3GetFloat64")
+    CALL_NAMES = {**FMI3Calls.CALL_NAMES, "fmi2DoStep": _INTEGRATION}
     INSTANTIATE = "fmi3InstantiateModelExchange"
     EVENT_UPDATE = "fmi3UpdateDiscreteStates"
 
