@@ -154,7 +154,7 @@ def test_me_input_is_held_over_the_step_and_solver_settings_apply(fmus):
     # sampled at; compare with fmpy's run of the two halves glued at t = 1 (same solver).
     from wmr_cosim.engine.sources import Step
 
-    tight = SolverSettings(relative_tolerance=1e-9, max_step=0.01)
+    tight = SolverSettings(rtol=1e-9, max_step=0.01)
     res = CoSimulation(
         [InstanceSpec("osc", fmus["Tst2Oscillator"], parameters={"t_switch": 5.0}, solver=tight)],
         [],
@@ -236,10 +236,10 @@ def test_interface_choice_and_its_errors(fmus):
         check(InstanceSpec("t", fmus["Tst3Types"], interface="modelexchange"))
     with pytest.raises(SetupError, match="solver settings apply to model exchange only"):
         check(InstanceSpec("b", fmus["Tst3Ball"], solver=SolverSettings()))
-    with pytest.raises(SetupError, match="relative_tolerance"):
+    with pytest.raises(SetupError, match="rtol"):
         check(
             InstanceSpec("b", fmus["Tst3Ball"], interface="model-exchange",
-                         solver=SolverSettings(relative_tolerance=2.0))
+                         solver=SolverSettings(rtol=2.0))
         )  # fmt: skip
     with pytest.raises(ConnectionSpecError, match=r"shape mismatch.*Float64\[3\].*Float64"):
         check(
@@ -293,11 +293,11 @@ fmu = "{fmu}"
 def test_toml_interface_and_solver_fields_run_the_me_instance(fmus, tmp_path):
     from wmr_cosim.scenario import load
 
-    extra = 'interface = "model-exchange"\n[instances.ball.solver]\nrelative_tolerance = 1e-7\n'
+    extra = 'interface = "model-exchange"\n[instances.ball.solver]\nrtol = 1e-7\n'
     scenario = load(write_ball_scenario(tmp_path, fmus["Tst3Ball"], extra))
     inst = scenario.instances["ball"]
     assert inst.interface == "model-exchange"
-    assert inst.solver == SolverSettings(relative_tolerance=1e-7)
+    assert inst.solver == SolverSettings(rtol=1e-7)
     with scenario.cosimulation() as sim:
         assert sim.instance_kinds() == {"ball": ("3.0", "model-exchange")}
         res = sim.run()
@@ -322,7 +322,10 @@ def test_toml_interface_and_solver_fields_run_the_me_instance(fmus, tmp_path):
             'interface = "co-simulation"\n[instances.ball.solver]\nmethod = "cvode"',
             "apply to interface",
         ),
-        ("[instances.ball.solver]\nrtol = 1e-3", r"unknown field 'rtol'"),
+        (
+            "[instances.ball.solver]\nrelative_tolerance = 1e-3",
+            r"unknown field .relative_tolerance.",
+        ),
         ('[instances.ball.solver]\nmethod = "euler"', r"solver.method: expected one of cvode"),
         ("[instances.ball.solver]\nmax_step = -1", r"solver.max_step: expected a positive"),
     ],
@@ -366,7 +369,7 @@ def test_adaptive_master_rolls_back_an_me_instance_and_stays_on_the_solution(fmu
                 "osc",
                 fmus["Tst2Oscillator"],
                 parameters={"t_switch": 5.0},
-                solver=SolverSettings(relative_tolerance=1e-9, max_step=0.01),
+                solver=SolverSettings(rtol=1e-9, max_step=0.01),
             ),
         ],  # fmt: skip
         [Connection("t3.x", "osc.u"), Connection("osc.x", "t3.u")],
@@ -428,7 +431,7 @@ base_step = 0.01
 fmu = "{fmus["Tst3Ball"]}"
 interface = "model-exchange"
 [instances.ball.solver]
-relative_tolerance = 1e-6
+rtol = 1e-6
 max_step = 0.02
 
 [instances.t]
@@ -447,7 +450,7 @@ fmu = "{fmus["tst_integrator"]}"
     ssp = export_ssp(original, tmp_path / "mixed.ssp")
     back = load_ssp(ssp, extract_dir=tmp_path / "x")
     assert back.instances["ball"].interface == "model-exchange"
-    assert back.instances["ball"].solver == SolverSettings(relative_tolerance=1e-6, max_step=0.02)
+    assert back.instances["ball"].solver == SolverSettings(rtol=1e-6, max_step=0.02)
     assert back.instances["t"].interface == "co-simulation"
     assert back.instances["t"].parameters == {"n": 5, "label": "x", "flip": True}
     a, b = original.cosimulation().run(), back.cosimulation().run()

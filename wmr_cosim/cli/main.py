@@ -133,7 +133,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
             max_step = "1/50 of the run" if solver.max_step is None else f"{solver.max_step:g} s"
             print(
                 f"      solver {solver.method}, relative tolerance "
-                f"{solver.relative_tolerance:g}, max step {max_step}"
+                f"{solver.rtol:g}, max step {max_step}"
             )
         for key, value in inst.parameters.items():
             print(f"      {key} = {value!r}")

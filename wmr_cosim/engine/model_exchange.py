@@ -145,7 +145,7 @@ class ModelExchangeCalls:
             input=_HeldInputs(),
             startTime=t,
             maxStep=settings.max_step or self.duration / 50.0,
-            relativeTolerance=settings.relative_tolerance,
+            relativeTolerance=settings.rtol,
             maxNumSteps=settings.max_num_steps,
         )
 

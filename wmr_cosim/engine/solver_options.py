@@ -20,7 +20,7 @@ class SolverSettings:
 
     Attributes:
         method: one of :data:`SOLVER_METHODS`.
-        relative_tolerance: CVode's relative tolerance; the absolute tolerance of each state
+        rtol: CVode's relative tolerance; the absolute tolerance of each state
             is this times the state's nominal value (as in fmpy's ``simulate_fmu``).
         max_step: the largest internal step [s] (None: (stop_time - start_time) / 50, fmpy's
             choice, so that a run agrees with ``simulate_fmu`` on the same FMU).
@@ -28,7 +28,7 @@ class SolverSettings:
     """
 
     method: str = "cvode"
-    relative_tolerance: float = 1e-5
+    rtol: float = 1e-5
     max_step: float | None = None
     max_num_steps: int = 500
 
@@ -39,9 +39,9 @@ class SolverSettings:
             found.append(
                 ("method", f"expected one of {', '.join(SOLVER_METHODS)}, got {self.method!r}")
             )
-        rtol = self.relative_tolerance
+        rtol = self.rtol
         if not _positive(rtol) or rtol >= 1:
-            found.append(("relative_tolerance", f"expected a number in (0, 1), got {rtol!r}"))
+            found.append(("rtol", f"expected a number in (0, 1), got {rtol!r}"))
         if self.max_step is not None and not _positive(self.max_step):
             found.append(("max_step", f"expected a positive number [s], got {self.max_step!r}"))
         n = self.max_num_steps

@@ -2,7 +2,7 @@
 
 ``interface = "co-simulation" | "model-exchange"`` (absent: co-simulation where the FMU has
 it, else model exchange, decided when the FMU is read) and ``[instances.NAME.solver]`` with
-``method``, ``relative_tolerance``, ``max_step`` and ``max_num_steps`` (docs/scenarios.md),
+``method``, ``rtol``, ``max_step`` and ``max_num_steps`` (docs/scenarios.md),
 checked here for every format (TOML; SSP carries the same fields as annotations).
 """
 
@@ -14,7 +14,7 @@ from wmr_cosim.engine.model_description import INTERFACES
 from wmr_cosim.engine.solver_options import SolverSettings
 from wmr_cosim.errors import ScenarioError
 
-SOLVER_KEYS = ("method", "relative_tolerance", "max_step", "max_num_steps")
+SOLVER_KEYS = ("method", "rtol", "max_step", "max_num_steps")
 
 
 def parse_interface(value: Any, where: str) -> str | None:
@@ -45,7 +45,7 @@ def parse_solver(table: Any, interface: str | None, where: str) -> SolverSetting
                 f"{where}.solver: unknown field {key!r}; expected one of {', '.join(SOLVER_KEYS)}"
             )
     values = dict(table)
-    for key in ("relative_tolerance", "max_step"):
+    for key in ("rtol", "max_step"):
         if isinstance(values.get(key), int) and not isinstance(values.get(key), bool):
             values[key] = float(values[key])
     settings = SolverSettings(**values)
