@@ -14,7 +14,11 @@ And the model-exchange path: the bouncing ball of the tests (pythonfmu3, ME) thr
 master (fmpy's CVode between 1 ms points) against ``fmpy.simulate_fmu`` on the same FMU and
 grid. Medians of alternating repeats.
 
-Run by hand: ``python bench/bench_fmi3.py [--repeats 5]``.
+With ``--fig4-fmus DIR`` (our FMI 2.0 FMUs in DIR, the FMI 3.0 editions in DIR/fmi3) it adds
+the Fig. 4 scenario at 1 ms: FMI 2.0 editions, FMI 3.0 editions (master and bare loop each)
+and the FMI 3.0 plant as model exchange under the master's CVode (rtol 1e-8, max step 1 ms).
+
+Run by hand: ``python bench/bench_fmi3.py [--repeats 5] [--fig4-fmus DIR]``.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ import argparse
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 from common import BUILD, HERE, build_bench_fmu, median_time, write_json
 
@@ -73,15 +78,17 @@ class BareLoop2(Algorithm):
 
     def run(self, ctx: RunContext) -> None:
         due = [
-            (h.component, h.set_real, h.in_vr, h.n_in, h.in_buf, h.in_copies, h.do_step,
-             h.step_size, h.get_real, h.conn_vr, h.n_conn, h.out_buf)
-            for h in (s.hot for s in ctx.instances)
+            (s.step_multiple, h.component, h.set_real, h.in_vr, h.n_in, h.in_buf, h.in_copies,
+             h.do_step, h.step_size, h.get_real, h.conn_vr, h.n_conn, h.out_buf)
+            for s, h in ((s, s.hot) for s in ctx.instances)
         ]  # fmt: skip
         values = ctx.state_c
         t0, h = ctx.start_time, ctx.base_step
         for n in range(ctx.plan.n_steps):
             t = t0 + n * h
-            for c, sr, ivr, nin, ibuf, copies, ds, hh, gr, ovr, nout, obuf in due:
+            for m, c, sr, ivr, nin, ibuf, copies, ds, hh, gr, ovr, nout, obuf in due:
+                if n % m:
+                    continue
                 for j, k in copies:
                     ibuf[j] = values[k]
                 sr(c, ivr, nin, ibuf)
@@ -102,14 +109,17 @@ class BareLoop3(Algorithm):
             h = s.hot
             names = ("fmi3SetFloat64", "fmi3DoStep", "fmi3GetFloat64")
             sr, ds, gr = (hot_function(s.fn[name], name) for name in names)
-            due.append((h.component, sr, h.in_vr, h.n_in, h.in_buf, h.in_copies, ds,
-                        h.step_size, gr, h.conn_vr, h.n_conn, h.out_buf))  # fmt: skip
+            due.append((s.step_multiple, h.component, sr, h.in_vr, h.n_in, h.in_buf,
+                        h.in_copies, ds, h.step_size, gr, h.conn_vr, h.n_conn,
+                        h.out_buf))  # fmt: skip
         values = ctx.state_c
         t0, h = ctx.start_time, ctx.base_step
         e, term, early = flags + 0, flags + 1, flags + 2
         for n in range(ctx.plan.n_steps):
             t = t0 + n * h
-            for c, sr, ivr, nin, ibuf, copies, ds, hh, gr, ovr, nout, obuf in due:
+            for m, c, sr, ivr, nin, ibuf, copies, ds, hh, gr, ovr, nout, obuf in due:
+                if n % m:
+                    continue
                 for j, k in copies:
                     ibuf[j] = values[k]
                 sr(c, ivr, nin, ibuf, nin)
@@ -121,6 +131,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--stop", type=float, default=20.0, help="simulated time [s]")
+    parser.add_argument(
+        "--fig4-fmus",
+        type=Path,
+        default=None,
+        help="a folder with our FMI 2.0 FMUs and fmi3/ with the FMI 3.0 editions: adds Fig. 4",
+    )
     args = parser.parse_args()
     global STOP
     STOP = args.stop
@@ -150,7 +166,7 @@ def main() -> None:
             record_events=False,
         )  # fmt: skip
 
-    contenders = {
+    contenders: dict[str, Any] = {
         "fmi2 master": lambda: system(*fmi2).run(),
         "fmi2 bare": lambda: system(*fmi2, BareLoop2()).run(),
         "fmi3 master": lambda: system(*fmi3).run(),
@@ -158,6 +174,35 @@ def main() -> None:
         "me master": me_master,
         "me fmpy": me_fmpy,
     }
+    if args.fig4_fmus is not None:
+        from wmr_cosim.scenario import load
+
+        def fig4(version: str, algorithm: Algorithm | None = None, me: bool = False) -> Any:
+            scenario = load(ROOT / "scenarios" / "paper_fig4.toml")
+            for inst in scenario.instances.values():
+                inst.fmi_version = version
+            if me:
+                from wmr_cosim.engine.solver_options import SolverSettings
+
+                plant = scenario.instances["plant"]
+                plant.interface = "model-exchange"
+                plant.solver = SolverSettings(rtol=1e-8, max_step=STEP)
+            with scenario.cosimulation(fmu_dir=args.fig4_fmus, rebuild=False) as sim:
+                if algorithm is not None:
+                    sim.algorithm = algorithm
+                return sim.run()
+
+        a, b = fig4("2.0"), fig4("3.0")
+        assert all((a[n] == b[n]).all() for n in a.names)  # the editions agree to the bit
+        contenders.update(
+            {
+                "fig4 fmi2 master": lambda: fig4("2.0"),
+                "fig4 fmi2 bare": lambda: fig4("2.0", BareLoop2()),
+                "fig4 fmi3 master": lambda: fig4("3.0"),
+                "fig4 fmi3 bare": lambda: fig4("3.0", BareLoop3()),
+                "fig4 me master": lambda: fig4("3.0", me=True),
+            }
+        )
     samples: dict[str, list[float]] = {name: [] for name in contenders}
     for _ in range(args.repeats):  # alternate, so that drifts of the machine hit all alike
         for name, fn in contenders.items():
@@ -171,9 +216,18 @@ def main() -> None:
         "fmi3 master / fmi2 master": med["fmi3 master"] / med["fmi2 master"],
         "me master / me fmpy": med["me master"] / med["me fmpy"],
     }
+    if args.fig4_fmus is not None:
+        ratios.update(
+            {
+                "fig4 fmi2 master / bare": med["fig4 fmi2 master"] / med["fig4 fmi2 bare"],
+                "fig4 fmi3 master / bare": med["fig4 fmi3 master"] / med["fig4 fmi3 bare"],
+                "fig4 fmi3 / fmi2 master": med["fig4 fmi3 master"] / med["fig4 fmi2 master"],
+                "fig4 me / fmi2 master": med["fig4 me master"] / med["fig4 fmi2 master"],
+            }
+        )
     for name, value in med.items():
         print(
-            f"{name:14s} {value:8.3f} s  (samples {', '.join(f'{s:.3f}' for s in samples[name])})"
+            f"{name:18s} {value:8.3f} s  (samples {', '.join(f'{s:.3f}' for s in samples[name])})"
         )
     for name, value in ratios.items():
         print(f"{name:28s} {value:6.3f}")
