@@ -210,19 +210,25 @@ def main() -> None:
     import statistics
 
     med = {name: statistics.median(s) for name, s in samples.items()}
+
+    def ratio(a: str, b: str) -> float:
+        # the median of per-repeat ratios: each from two runs a moment apart, so that a load
+        # change of the shared machine between repeats cancels
+        return statistics.median(x / y for x, y in zip(samples[a], samples[b], strict=True))
+
     ratios = {
-        "fmi2 master / fmi2 bare": med["fmi2 master"] / med["fmi2 bare"],
-        "fmi3 master / fmi3 bare": med["fmi3 master"] / med["fmi3 bare"],
-        "fmi3 master / fmi2 master": med["fmi3 master"] / med["fmi2 master"],
-        "me master / me fmpy": med["me master"] / med["me fmpy"],
+        "fmi2 master / fmi2 bare": ratio("fmi2 master", "fmi2 bare"),
+        "fmi3 master / fmi3 bare": ratio("fmi3 master", "fmi3 bare"),
+        "fmi3 master / fmi2 master": ratio("fmi3 master", "fmi2 master"),
+        "me master / me fmpy": ratio("me master", "me fmpy"),
     }
     if args.fig4_fmus is not None:
         ratios.update(
             {
-                "fig4 fmi2 master / bare": med["fig4 fmi2 master"] / med["fig4 fmi2 bare"],
-                "fig4 fmi3 master / bare": med["fig4 fmi3 master"] / med["fig4 fmi3 bare"],
-                "fig4 fmi3 / fmi2 master": med["fig4 fmi3 master"] / med["fig4 fmi2 master"],
-                "fig4 me / fmi2 master": med["fig4 me master"] / med["fig4 fmi2 master"],
+                "fig4 fmi2 master / bare": ratio("fig4 fmi2 master", "fig4 fmi2 bare"),
+                "fig4 fmi3 master / bare": ratio("fig4 fmi3 master", "fig4 fmi3 bare"),
+                "fig4 fmi3 / fmi2 master": ratio("fig4 fmi3 master", "fig4 fmi2 master"),
+                "fig4 me / fmi2 master": ratio("fig4 me master", "fig4 fmi2 master"),
             }
         )
     for name, value in med.items():
