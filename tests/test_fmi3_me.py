@@ -54,6 +54,7 @@ def fmus(tmp_path_factory: pytest.TempPathFactory, helper_fmus: dict[str, Path])
     built = {Path(line).stem: Path(line) for line in done.stdout.split()}
     if shutil.which("gcc"):
         built["Tst2Oscillator"] = build_c_fmu(dest)
+        built["Tst3Typed"] = build_c_fmu3(dest)
     return {**helper_fmus, **built}
 
 
@@ -70,6 +71,38 @@ def build_c_fmu(dest: Path) -> Path:
     with zipfile.ZipFile(fmu, "w") as archive:
         archive.write(SOURCES_C / "tst2_oscillator.xml", "modelDescription.xml")
         archive.write(library, f"binaries/{fmpy.platform}/tst2_oscillator.so")
+    return fmu
+
+
+def build_c_fmu3(dest: Path) -> Path:
+    """Compile tests/fmu_sources_c/tst3_typed.c into an FMI 3.0 CS FMU.
+
+    fmpy binds every fmi3* function it knows when it loads a library, so the functions the
+    source does not define are compiled in as stubs that return fmi3Error.
+    """
+    import re
+
+    from fmpy.fmi3 import FMU3Slave
+
+    source = SOURCES_C / "tst3_typed.c"
+    defined = set(re.findall(r"\b(fmi3\w+)\s*\(", source.read_text()))
+    stubs = dest / "tst3_stubs.c"
+    stubs.write_text(
+        "".join(
+            f"int {name}(void) {{ return 3; }}\n"
+            for name in sorted(dir(FMU3Slave))
+            if name.startswith("fmi3") and name not in defined
+        )
+    )
+    library = dest / "tst3_typed.so"
+    subprocess.run(
+        ["gcc", "-shared", "-fPIC", "-O2", "-o", str(library), str(source), str(stubs)],
+        check=True,
+    )
+    fmu = dest / "Tst3Typed.fmu"
+    with zipfile.ZipFile(fmu, "w") as archive:
+        archive.write(SOURCES_C / "tst3_typed.xml", "modelDescription.xml")
+        archive.write(library, f"binaries/{fmpy.platform_tuple}/tst3_typed.so")
     return fmu
 
 
@@ -100,6 +133,51 @@ def test_fmi3_cs_types_and_arrays_give_fmpy_rows(fmus):
     # and the values mean what the FMU says: y = -gain x (flip), x = k u t
     np.testing.assert_allclose(column(res, "t.x")[-1], 2.0 * 0.75 * 1.0, rtol=1e-12)
     np.testing.assert_allclose(column(res, "t.y")[-1], -2.0 * 1.5, rtol=1e-12)
+
+
+@pytest.mark.skipif(not shutil.which("gcc"), reason="needs gcc for the C test FMU")
+def test_fmi3_float32_and_integer_widths_give_fmpy_rows_and_connect(fmus):
+    values = {"u": 0.5, "f": 1.25, "i8": -7, "w": 300, "b": True, "k": 3.0}
+    ref = fmpy.simulate_fmu(
+        str(fmus["Tst3Typed"]), stop_time=1.0, output_interval=0.1, start_values=values
+    )
+    res = CoSimulation(
+        [
+            InstanceSpec("a", fmus["Tst3Typed"], parameters=values),
+            InstanceSpec("b", fmus["Tst3Typed"]),
+        ],
+        [
+            Connection("a.f2", "b.f"),  # Float32 -> Float32
+            Connection("a.i8p", "b.i8"),  # Int8 -> Int8
+            Connection("a.w2", "b.w"),  # UInt16 -> UInt16
+            Connection("a.nb", "b.b"),  # Boolean -> Boolean
+            Connection("a.x", "b.u"),  # Float64 -> Float64
+        ],
+        stop_time=1.0,
+        base_step=0.1,
+    ).run()
+    for name in ("x", "f2", "i8p", "w2", "steps", "nb"):
+        np.testing.assert_allclose(column(res, f"a.{name}"), ref[name], rtol=0, atol=1e-12)
+    # b sees a's outputs: f2 = 2 * 2.5, i8p = -6 + 1, w2 = 2 * 600, nb = not False
+    assert column(res, "b.f2")[-1] == 5.0
+    assert column(res, "b.i8p")[-1] == -5
+    assert column(res, "b.w2")[-1] == 1200
+    assert column(res, "b.nb")[-1] == 1.0
+    assert column(res, "b.steps")[-1] == 10
+    with pytest.raises(
+        SetupError, match=r"parameter a.i8: is Int8, expected an integer in \[-128, 127\]"
+    ):
+        CoSimulation(
+            [InstanceSpec("a", fmus["Tst3Typed"], parameters={"i8": 200})],
+            [], stop_time=1.0, base_step=0.1,
+        ).check()  # fmt: skip
+    with pytest.raises(
+        ConnectionSpecError, match="type mismatch, 'a.steps' is Int64 but 'b.u' is Float64"
+    ):
+        CoSimulation(
+            [InstanceSpec("a", fmus["Tst3Typed"]), InstanceSpec("b", fmus["Tst3Typed"])],
+            [Connection("a.steps", "b.u")], stop_time=1.0, base_step=0.1,
+        ).check()  # fmt: skip
 
 
 def test_fmi3_me_bouncing_ball_gives_fmpy_rows_and_bounces(fmus):
