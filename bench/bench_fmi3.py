@@ -24,6 +24,7 @@ Run by hand: ``python bench/bench_fmi3.py [--repeats 5] [--fig4-fmus DIR]``.
 from __future__ import annotations
 
 import argparse
+import itertools
 import subprocess
 import sys
 from pathlib import Path
@@ -166,7 +167,33 @@ def main() -> None:
             record_events=False,
         )  # fmt: skip
 
+    # a chain of five C FMI 3.0 FMUs (tests/fmu_sources_c/tst3_typed.c; ~0.1 us per step of
+    # their own): what the master's FMI 3.0 path costs per instance and step
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "build_c_fmus", ROOT / "tests" / "fmu_sources_c" / "build_c_fmus.py"
+    )
+    c_fmus = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(c_fmus)
+    typed = c_fmus.build_fmi3_typed(BUILD)
+    chain = 5
+
+    def c_chain(algorithm: str | Algorithm = "gauss-seidel") -> Any:
+        names = [f"c{i}" for i in range(chain)]
+        return CoSimulation(
+            [InstanceSpec(n, typed) for n in names],
+            [Connection(f"{a}.x", f"{b}.u") for a, b in itertools.pairwise(names)],
+            sources={"c0.u": lambda t: 1.0},
+            stop_time=STOP,
+            base_step=STEP,
+            record_interval=RECORD,
+            algorithm=algorithm,
+        ).run()
+
     contenders: dict[str, Any] = {
+        "c fmi3 master": c_chain,
+        "c fmi3 bare": lambda: c_chain(BareLoop3()),
         "fmi2 master": lambda: system(*fmi2).run(),
         "fmi2 bare": lambda: system(*fmi2, BareLoop2()).run(),
         "fmi3 master": lambda: system(*fmi3).run(),
@@ -217,6 +244,7 @@ def main() -> None:
         return statistics.median(x / y for x, y in zip(samples[a], samples[b], strict=True))
 
     ratios = {
+        "c fmi3 master / bare": ratio("c fmi3 master", "c fmi3 bare"),
         "fmi2 master / fmi2 bare": ratio("fmi2 master", "fmi2 bare"),
         "fmi3 master / fmi3 bare": ratio("fmi3 master", "fmi3 bare"),
         "fmi3 master / fmi2 master": ratio("fmi3 master", "fmi2 master"),
@@ -237,6 +265,14 @@ def main() -> None:
         )
     for name, value in ratios.items():
         print(f"{name:28s} {value:6.3f}")
+    per_step = statistics.median(
+        (x - y) / (chain * round(STOP / STEP))
+        for x, y in zip(samples["c fmi3 master"], samples["c fmi3 bare"], strict=True)
+    )
+    print(
+        f"FMI 3.0 master's cost over the bare loop per instance and step: {per_step * 1e6:.2f} us"
+    )
+    ratios["c fmi3 master - bare per instance-step [us]"] = per_step * 1e6
     write_json(
         "fmi3",
         {"steps": int(round(STOP / STEP)), "median_s": med, "samples_s": samples, "ratios": ratios},

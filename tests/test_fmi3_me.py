@@ -53,57 +53,20 @@ def fmus(tmp_path_factory: pytest.TempPathFactory, helper_fmus: dict[str, Path])
     assert done.returncode == 0, done.stderr
     built = {Path(line).stem: Path(line) for line in done.stdout.split()}
     if shutil.which("gcc"):
-        built["Tst2Oscillator"] = build_c_fmu(dest)
-        built["Tst3Typed"] = build_c_fmu3(dest)
+        c_fmus = load_c_fmu_builder()
+        built["Tst2Oscillator"] = c_fmus.build_fmi2_oscillator(dest)
+        built["Tst3Typed"] = c_fmus.build_fmi3_typed(dest)
     return {**helper_fmus, **built}
 
 
-def build_c_fmu(dest: Path) -> Path:
-    """Compile tests/fmu_sources_c/tst2_oscillator.c into an FMI 2.0 ME FMU."""
-    include = Path(fmpy.__file__).parent / "c-code"
-    library = dest / "tst2_oscillator.so"
-    subprocess.run(
-        ["gcc", "-shared", "-fPIC", "-O2", "-I", str(include), "-o", str(library),
-         str(SOURCES_C / "tst2_oscillator.c")],
-        check=True,
-    )  # fmt: skip
-    fmu = dest / "Tst2Oscillator.fmu"
-    with zipfile.ZipFile(fmu, "w") as archive:
-        archive.write(SOURCES_C / "tst2_oscillator.xml", "modelDescription.xml")
-        archive.write(library, f"binaries/{fmpy.platform}/tst2_oscillator.so")
-    return fmu
+def load_c_fmu_builder():
+    """tests/fmu_sources_c/build_c_fmus.py (shared with bench/bench_fmi3.py)."""
+    import importlib.util
 
-
-def build_c_fmu3(dest: Path) -> Path:
-    """Compile tests/fmu_sources_c/tst3_typed.c into an FMI 3.0 CS FMU.
-
-    fmpy binds every fmi3* function it knows when it loads a library, so the functions the
-    source does not define are compiled in as stubs that return fmi3Error.
-    """
-    import re
-
-    from fmpy.fmi3 import FMU3Slave
-
-    source = SOURCES_C / "tst3_typed.c"
-    defined = set(re.findall(r"\b(fmi3\w+)\s*\(", source.read_text()))
-    stubs = dest / "tst3_stubs.c"
-    stubs.write_text(
-        "".join(
-            f"int {name}(void) {{ return 3; }}\n"
-            for name in sorted(dir(FMU3Slave))
-            if name.startswith("fmi3") and name not in defined
-        )
-    )
-    library = dest / "tst3_typed.so"
-    subprocess.run(
-        ["gcc", "-shared", "-fPIC", "-O2", "-o", str(library), str(source), str(stubs)],
-        check=True,
-    )
-    fmu = dest / "Tst3Typed.fmu"
-    with zipfile.ZipFile(fmu, "w") as archive:
-        archive.write(SOURCES_C / "tst3_typed.xml", "modelDescription.xml")
-        archive.write(library, f"binaries/{fmpy.platform_tuple}/tst3_typed.so")
-    return fmu
+    spec = importlib.util.spec_from_file_location("build_c_fmus", SOURCES_C / "build_c_fmus.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def column(result, name: str) -> np.ndarray:
@@ -582,3 +545,27 @@ def test_solver_failure_stops_a_fixed_step_run_naming_the_instance_and_keeps_row
     assert "CVode failed between t=0.0" in str(info.value)
     assert info.value.call == "integration (CVode)"
     assert info.value.result is not None and len(info.value.result["time"]) == 1  # the t0 row
+
+
+@pytest.mark.skipif(not shutil.which("gcc"), reason="needs gcc for the C test FMU")
+@pytest.mark.parametrize("step_multiple", [1, 2])
+def test_recorded_only_fmi3_outputs_are_current_in_every_row(fmus, step_multiple):
+    # Int64/Float32/... outputs that feed nothing are read only when a row is recorded (or,
+    # for a slow instance, at each of its points): the rows must still hold current values
+    res = CoSimulation(
+        [
+            InstanceSpec("a", fmus["Tst3Typed"], parameters={"u": 1.0, "f": 0.5}),
+            InstanceSpec("b", fmus["Tst3Typed"], step_multiple=step_multiple),
+        ],
+        [Connection("a.i8p", "b.i8")],  # a connected Int8 output, the rest only recorded
+        stop_time=1.2,
+        base_step=0.1,
+        record_interval=0.4,
+    ).run()
+    t = column(res, "time")
+    np.testing.assert_allclose(t, [0.0, 0.4, 0.8, 1.2], atol=1e-12)
+    np.testing.assert_array_equal(column(res, "a.steps"), [0, 4, 8, 12])
+    np.testing.assert_array_equal(column(res, "b.steps"), np.array([0, 4, 8, 12]) // step_multiple)
+    np.testing.assert_allclose(column(res, "a.x"), t, atol=1e-12)
+    np.testing.assert_array_equal(column(res, "a.f2"), [1.0] * 4)
+    np.testing.assert_array_equal(column(res, "b.i8p"), [2] * 4)  # b.i8 = a.i8p = 1, fed through

@@ -53,6 +53,22 @@ CTYPES: dict[str, Any] = {
 }
 
 
+# The C name of each type (for cffi signatures).
+C_NAMES = {
+    "Real": "double",
+    "Float32": "float",
+    "Int8": "int8_t",
+    "UInt8": "uint8_t",
+    "Int16": "int16_t",
+    "UInt16": "uint16_t",
+    "Int32": "int32_t",
+    "UInt32": "uint32_t",
+    "Int64": "int64_t",
+    "UInt64": "uint64_t",
+    "Boolean": "bool",
+}
+
+
 def function_suffix(kind: str) -> str:
     """``fmi3Get<suffix>``/``fmi3Set<suffix>`` of a get/set family (``"Real"`` is Float64)."""
     return "Float64" if kind == "Real" else kind
@@ -152,6 +168,7 @@ class FMI3Calls:
         self.conn_real_vr = (fmi3ValueReference * k)(*(v.valueReference for v in real[:k]))
         slot += n
         self.out_generic = []
+        self._out_slots: list[int] = []
         for kind, reads in plan.reads.items():
             if kind == "Real" or not reads:
                 continue
@@ -161,6 +178,7 @@ class FMI3Calls:
             self.out_generic.append(
                 (kind, vr, len(reads), buf, np.ctypeslib.as_array(buf), state[slot : slot + m], m)
             )
+            self._out_slots.append(slot)
             slot += m
 
         feeds = plan.inputs["Real"]
@@ -197,18 +215,93 @@ class FMI3Calls:
                     j += 1
             self.in_generic.append((kind, vr, len(feeds), buf, tuple(element_copies), m))
         self._prepare_hot_calls()
+        self._prepare_generic_calls()
+
+    def _prepare_generic_calls(self: Any) -> None:
+        """cffi calls for the non-Float64 types, read and set every step (None: no cffi).
+
+        A ctypes call with its argument conversion costs about 1 us, a NumPy slice assignment
+        as much: with five types that would be most of a cheap FMU's step.
+        """
+        self._fast_out = self._fast_in = None
+        cffi = ffi()
+        if cffi is None:
+            return
+        component = cffi.cast("void *", self.component)
+
+        def pointer(ctype: str, array: Any) -> Any:
+            return cffi.cast(ctype, ctypes.addressof(array))
+
+        def function(name: str, kind: str, const: str) -> Any:
+            fn = self.fn[name]
+            if not isinstance(fn, ctypes._CFuncPtr):
+                return None
+            address = ctypes.cast(fn, ctypes.c_void_p).value
+            c_type = C_NAMES[kind]
+            signature = f"int (*)(void *, const unsigned int *, size_t, {const}{c_type} *, size_t)"
+            return cffi.cast(signature, address)
+
+        out = []
+        for (kind, vr, nvr, buf, _values, _dest, m), slot in zip(
+            self.out_generic, self._out_slots, strict=True
+        ):
+            call = f"fmi3Get{function_suffix(kind)}"
+            fn = function(call, kind, "")
+            if fn is None:
+                return
+            # the connected ones come first (the plan sorts them so): a step that records no
+            # row reads only those
+            reads = self.plan.reads[kind]
+            nvr_conn = sum(v.name in self.plan.connected for v in reads)
+            m_conn = sum(element_count(v) for v in reads[:nvr_conn])
+            pairs = tuple((j, slot + j) for j in range(m))
+            out.append((fn, component, pointer("unsigned int *", vr), nvr, nvr_conn,
+                        pointer(f"{C_NAMES[kind]} *", buf), m, m_conn, pairs,
+                        pairs[:m_conn], call))  # fmt: skip
+        inputs = []
+        for kind, vr, nvr, buf, copies, m in self.in_generic:
+            call = f"fmi3Set{function_suffix(kind)}"
+            fn = function(call, kind, "const ")
+            if fn is None:
+                return
+            convert = bool if kind == "Boolean" else float if kind == "Float32" else int
+            values = pointer(f"{C_NAMES[kind]} *", buf)
+            inputs.append((fn, component, pointer("unsigned int *", vr), nvr, values, m,
+                           copies, convert, call))  # fmt: skip
+        self._fast_out, self._fast_in = tuple(out), tuple(inputs)
 
     def _real_functions(self: Any, set_real: Any, get_real: Any) -> tuple[Any, Any]:
         # fmi3Set/GetFloat64 take (instance, vrs, nvr, values, nValues): the HotCalls
-        # pass (instance, vrs, nValues, values), so the wrappers add the vr count.
+        # pass (instance, vrs, nValues, values), so the wrappers add the vr count. The get
+        # also notes whether it read every output (a row is recorded after this step), for
+        # read_generic_outputs, which comes right after it.
         n_in, nvr_in = self.in_real_n, self.in_nvr
         vr_count = {self.out_real_n: self.out_nvr, self.conn_real_n: self.conn_nvr}
-        if n_in == nvr_in and all(n == m for n, m in vr_count.items()):  # no arrays
+        n_all = self.out_real_n
+        no_arrays = all(n == m for n, m in vr_count.items())
+        self._full_read = False
 
-            def set_float64(c: Any, vr: Any, n: int, buf: Any, _f: Any = set_real) -> int:
-                return _f(c, vr, n, buf, n)
+        if self.out_generic:
+
+            def get_float64(
+                c: Any, vr: Any, n: int, buf: Any, _f: Any = get_real, _all: int = n_all
+            ) -> int:
+                self._full_read = n == _all
+                return _f(c, vr, n if no_arrays else vr_count[n], buf, n)
+
+        elif no_arrays:
 
             def get_float64(c: Any, vr: Any, n: int, buf: Any, _f: Any = get_real) -> int:
+                return _f(c, vr, n, buf, n)
+
+        else:
+
+            def get_float64(c: Any, vr: Any, n: int, buf: Any, _f: Any = get_real) -> int:
+                return _f(c, vr, vr_count[n], buf, n)
+
+        if n_in == nvr_in:
+
+            def set_float64(c: Any, vr: Any, n: int, buf: Any, _f: Any = set_real) -> int:
                 return _f(c, vr, n, buf, n)
 
         else:
@@ -216,13 +309,18 @@ class FMI3Calls:
             def set_float64(c: Any, vr: Any, n: int, buf: Any, _f: Any = set_real) -> int:
                 return _f(c, vr, nvr_in, buf, n)
 
-            def get_float64(c: Any, vr: Any, n: int, buf: Any, _f: Any = get_real) -> int:
-                return _f(c, vr, vr_count[n], buf, n)
-
         return set_float64, get_float64
 
     def set_generic_inputs(self: Any, t: float) -> None:
         state_c = self.state_c
+        if self._fast_in is not None:
+            for fn, c, vr, nvr, buf, m, copies, convert, call in self._fast_in:
+                for j, k in copies:
+                    buf[j] = convert(state_c[k])
+                status = fn(c, vr, nvr, buf, m)
+                if status:
+                    self.check(status, call, t)
+            return
         for kind, vr, nvr, buf, copies, m in self.in_generic:
             if kind == "Boolean":
                 for j, k in copies:
@@ -237,6 +335,25 @@ class FMI3Calls:
             self.check(self.fn[call](self.component, vr, nvr, buf, m), call, t)
 
     def read_generic_outputs(self: Any, t: float) -> None:
+        if self._fast_out is not None:
+            # the Float64 read just before says whether this step records a row (it reads
+            # every output) or not (only the connected ones), when the two reads differ
+            full = self._full_read or self.out_real_n == self.conn_real_n
+            self._full_read = False
+            state_c = self.state_c
+            for fn, c, vr, nvr, nvr_conn, buf, m, m_conn, pairs, conn_pairs, call in self._fast_out:
+                if full:
+                    status = fn(c, vr, nvr, buf, m)
+                elif nvr_conn:
+                    status = fn(c, vr, nvr_conn, buf, m_conn)
+                    pairs = conn_pairs
+                else:
+                    continue
+                if status:
+                    self.check(status, call, t)
+                for j, k in pairs:
+                    state_c[k] = buf[j]
+            return
         for kind, vr, nvr, buf, values, dest, m in self.out_generic:
             call = f"fmi3Get{function_suffix(kind)}"
             self.check(self.fn[call](self.component, vr, nvr, buf, m), call, t)

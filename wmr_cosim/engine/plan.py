@@ -129,6 +129,7 @@ class InstancePlan:
     n_connected_real: int = 0
     interface: str = "co-simulation"  # or "model-exchange"
     fmi3: bool = False
+    connected: frozenset[str] = frozenset()  # its outputs that feed other inputs
 
     @property
     def name(self) -> str:
@@ -286,9 +287,11 @@ def make_plan(
     # instance's read is one shorter fmi2GetReal of that prefix.
     connected = {(src[0].name, src[1].name) for _d, _v, src, _s in pending_feeds if src is not None}
     for ip in plans.values():
+        for reads in ip.reads.values():  # (the other types too: an instance may read those
+            reads.sort(key=lambda v, ip=ip: (ip.name, v.name) not in connected)  # prefixes)
         real = ip.reads["Real"]
-        real.sort(key=lambda v, ip=ip: (ip.name, v.name) not in connected)
         ip.n_connected_real = sum(element_count(v) for v in real if (ip.name, v.name) in connected)
+        ip.connected = frozenset(name for inst, name in connected if inst == ip.name)
 
     # State layout: slot 0 is time, then per instance its Real, Integer, Boolean (and for
     # FMI 3.0 the other types') reads, one slot per element.
