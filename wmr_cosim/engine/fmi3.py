@@ -216,6 +216,20 @@ class FMI3Calls:
             self.in_generic.append((kind, vr, len(feeds), buf, tuple(element_copies), m))
         self._prepare_hot_calls()
         self._prepare_generic_calls()
+        if self.out_generic and self.out_real_n:
+            # The Float64 read of a step comes just before read_generic_outputs: the value
+            # references it is given (the HotCalls' out_vr object, or conn_vr) say whether
+            # this step records a row, so other types that feed nothing are read only then.
+            raw, vr_count = self._raw_get_real, {self.out_real_n: self.out_nvr,
+                                                  self.conn_real_n: self.conn_nvr}  # fmt: skip
+
+            def get_float64(
+                c: Any, vr: Any, n: int, buf: Any, _f: Any = raw, _all: Any = self.hot.out_vr
+            ) -> int:
+                self._full_read = vr is _all
+                return _f(c, vr, vr_count[n], buf, n)
+
+            self.hot = self.hot._replace(get_real=get_float64)
 
     def _prepare_generic_calls(self: Any) -> None:
         """cffi calls for the non-Float64 types, read and set every step (None: no cffi).
@@ -241,7 +255,7 @@ class FMI3Calls:
             signature = f"int (*)(void *, const unsigned int *, size_t, {const}{c_type} *, size_t)"
             return cffi.cast(signature, address)
 
-        out = []
+        out, conn = [], []
         for (kind, vr, nvr, buf, _values, _dest, m), slot in zip(
             self.out_generic, self._out_slots, strict=True
         ):
@@ -255,9 +269,10 @@ class FMI3Calls:
             nvr_conn = sum(v.name in self.plan.connected for v in reads)
             m_conn = sum(element_count(v) for v in reads[:nvr_conn])
             pairs = tuple((j, slot + j) for j in range(m))
-            out.append((fn, component, pointer("unsigned int *", vr), nvr, nvr_conn,
-                        pointer(f"{C_NAMES[kind]} *", buf), m, m_conn, pairs,
-                        pairs[:m_conn], call))  # fmt: skip
+            vr_c, buf_c = pointer("unsigned int *", vr), pointer(f"{C_NAMES[kind]} *", buf)
+            out.append((fn, component, vr_c, nvr, buf_c, m, pairs, call))
+            if nvr_conn:
+                conn.append((fn, component, vr_c, nvr_conn, buf_c, m_conn, pairs[:m_conn], call))
         inputs = []
         for kind, vr, nvr, buf, copies, m in self.in_generic:
             call = f"fmi3Set{function_suffix(kind)}"
@@ -268,28 +283,18 @@ class FMI3Calls:
             values = pointer(f"{C_NAMES[kind]} *", buf)
             inputs.append((fn, component, pointer("unsigned int *", vr), nvr, values, m,
                            copies, convert, call))  # fmt: skip
-        self._fast_out, self._fast_in = tuple(out), tuple(inputs)
+        self._fast_out, self._fast_conn, self._fast_in = tuple(out), tuple(conn), tuple(inputs)
 
     def _real_functions(self: Any, set_real: Any, get_real: Any) -> tuple[Any, Any]:
         # fmi3Set/GetFloat64 take (instance, vrs, nvr, values, nValues): the HotCalls
-        # pass (instance, vrs, nValues, values), so the wrappers add the vr count. The get
-        # also notes whether it read every output (a row is recorded after this step), for
-        # read_generic_outputs, which comes right after it.
+        # pass (instance, vrs, nValues, values), so the wrappers add the vr count.
         n_in, nvr_in = self.in_real_n, self.in_nvr
         vr_count = {self.out_real_n: self.out_nvr, self.conn_real_n: self.conn_nvr}
-        n_all = self.out_real_n
         no_arrays = all(n == m for n, m in vr_count.items())
         self._full_read = False
 
-        if self.out_generic:
-
-            def get_float64(
-                c: Any, vr: Any, n: int, buf: Any, _f: Any = get_real, _all: int = n_all
-            ) -> int:
-                self._full_read = n == _all
-                return _f(c, vr, n if no_arrays else vr_count[n], buf, n)
-
-        elif no_arrays:
+        self._raw_get_real = get_real
+        if no_arrays:
 
             def get_float64(c: Any, vr: Any, n: int, buf: Any, _f: Any = get_real) -> int:
                 return _f(c, vr, n, buf, n)
@@ -336,19 +341,13 @@ class FMI3Calls:
 
     def read_generic_outputs(self: Any, t: float) -> None:
         if self._fast_out is not None:
-            # the Float64 read just before says whether this step records a row (it reads
-            # every output) or not (only the connected ones), when the two reads differ
-            full = self._full_read or self.out_real_n == self.conn_real_n
+            # (see allocate: after a Float64 read of only the connected outputs, only the
+            # other types' connected outputs are read)
+            calls = self._fast_out if self._full_read or not self.out_real_n else self._fast_conn
             self._full_read = False
             state_c = self.state_c
-            for fn, c, vr, nvr, nvr_conn, buf, m, m_conn, pairs, conn_pairs, call in self._fast_out:
-                if full:
-                    status = fn(c, vr, nvr, buf, m)
-                elif nvr_conn:
-                    status = fn(c, vr, nvr_conn, buf, m_conn)
-                    pairs = conn_pairs
-                else:
-                    continue
+            for fn, c, vr, nvr, buf, m, pairs, call in calls:
+                status = fn(c, vr, nvr, buf, m)
                 if status:
                     self.check(status, call, t)
                 for j, k in pairs:
