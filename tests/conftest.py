@@ -14,11 +14,29 @@ import pytest
 
 @pytest.fixture(scope="session")
 def built_fmus() -> dict[str, Path]:
-    """The three component FMUs, (re)built if their sources changed: model name -> path."""
+    """The component FMUs (FMI 2.0 edition), (re)built if their sources changed: model name ->
+    path."""
     from wmr_cosim import build
 
-    reports = build.build(log=None)
+    reports = build.build(log=None, editions=[build.PRIMARY_EDITION])
     return {r.model_name: Path(r.path) for r in reports}
+
+
+@pytest.fixture(scope="session")
+def built_fmus3() -> dict[str, Path]:
+    """The FMI 3.0 edition of the component FMUs (pythonfmu3), (re)built if their sources
+    changed: model name -> path."""
+    from wmr_cosim import build
+
+    reports = build.build(log=None, editions=[("python", "3.0")])
+    return {r.model_name: Path(r.path) for r in reports}
+
+
+@pytest.fixture(params=["2.0", "3.0"], ids=["fmi2", "fmi3"])
+def edition_fmus(request: pytest.FixtureRequest) -> dict[str, Path]:
+    """The component FMUs of each FMI edition in turn (for tests cheap enough to run on
+    both): model name -> path."""
+    return request.getfixturevalue("built_fmus" if request.param == "2.0" else "built_fmus3")
 
 
 # --- closed loop of the three slave classes in plain Python ------------------------------
@@ -235,3 +253,85 @@ def pytest_unconfigure(config: pytest.Config) -> None:
 
 
 _EXIT_STATUS = pytest.StashKey[int]()
+
+
+# --- FMUs in C, other builders' conventions (tests/fmu_sources/c_*/) ----------------------
+
+
+def build_c_fmu(source_dir: Path, dest: Path) -> Path:
+    """Compile ``source_dir/<id>.c`` with gcc and zip it with its modelDescription.xml.
+
+    The FMU is ``dest/<id>.fmu`` with ``binaries/linux64/<id>.so`` (Linux x86-64 only; the
+    caller skips elsewhere). Built against fmpy's copy of the FMI 2.0 headers.
+    """
+    import shutil
+    import subprocess
+    import zipfile
+
+    import fmpy
+
+    (source,) = source_dir.glob("*.c")
+    model_id = source.stem
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        pytest.skip("gcc is not installed")
+    work = dest / f"{model_id}_build"
+    work.mkdir(parents=True, exist_ok=True)
+    library = work / f"{model_id}.so"
+    include = Path(fmpy.__file__).parent / "c-code"
+    subprocess.run(
+        [
+            gcc,
+            "-std=c99",
+            "-O2",
+            "-Wall",
+            "-Werror",
+            "-shared",
+            "-fPIC",
+            f"-I{include}",
+            str(source),
+            "-o",
+            str(library),
+        ],  # fmt: skip
+        check=True,
+        capture_output=True,
+    )
+    fmu = dest / f"{model_id}.fmu"
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.write(source_dir / "modelDescription.xml", "modelDescription.xml")
+        zf.write(library, f"binaries/linux64/{model_id}.so")
+        zf.write(source, f"sources/{source.name}")
+    return fmu
+
+
+@pytest.fixture(scope="session")
+def stair_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """tests/fmu_sources/c_stair: a C FMU that asks to terminate (like Reference-FMUs' Stair)
+    and has Integer, Boolean, Enumeration and String variables."""
+    import platform
+
+    if platform.system() != "Linux" or platform.machine() != "x86_64":
+        pytest.skip("the C test FMU is built for Linux x86-64 only")
+    return build_c_fmu(HELPER_FMU_SOURCES / "c_stair", tmp_path_factory.mktemp("c_fmus"))
+
+
+@pytest.fixture(scope="session")
+def c_host(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """tests/c_host/cosim_host.c compiled with gcc against fmpy's FMI 2.0 headers."""
+    import shutil
+    import subprocess
+
+    import fmpy
+
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        pytest.skip("gcc is not installed")
+    exe = tmp_path_factory.mktemp("c_host") / "cosim_host"
+    include = Path(fmpy.__file__).parent / "c-code"  # fmpy's copy of the FMI 2.0 headers
+    source = Path(__file__).parent / "c_host" / "cosim_host.c"
+    subprocess.run(
+        [gcc, "-std=c99", "-O2", "-Wall", "-Werror", f"-I{include}", str(source), "-o",
+         str(exe), "-ldl"],
+        check=True,
+    )  # fmt: skip
+    return exe

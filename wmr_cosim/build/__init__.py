@@ -2,7 +2,9 @@
 
 A component's equations live once, in ``components/<name>/model.py``; each *edition* wraps
 them for one kind of FMU (:data:`EDITIONS`). The primary edition is the pythonfmu FMI 2.0
-co-simulation FMU (:mod:`wmr_cosim.build.python_fmi2`). What the build knows about the
+co-simulation FMU (:mod:`wmr_cosim.build.python_fmi2`); the FMI 3.0 edition (pythonfmu3,
+co-simulation and for the plant Model Exchange) is :mod:`wmr_cosim.build.python_fmi3`. What
+the build knows about the
 components and their files is in :mod:`wmr_cosim.build.catalog`.
 """
 
@@ -66,6 +68,7 @@ def _check_names(names: Iterable[str] | None) -> list[str]:
 # built. A builder that cannot run here (no C compiler) logs one line and returns [].
 EDITIONS: dict[tuple[str, str], str] = {
     PRIMARY_EDITION: "wmr_cosim.build.python_fmi2:build_all",
+    ("python", "3.0"): "wmr_cosim.build.python_fmi3:build_all",
 }
 
 

@@ -233,7 +233,12 @@ _INTEGRATION = "integration (CVode)"
 class ModelExchange2(ModelExchangeCalls, Instance):
     """A running FMI 2.0 model-exchange instance (see the module docstring)."""
 
-    FUNCTIONS = tuple(n for n in Instance.FUNCTIONS if n != "fmi2DoStep")
+    # (the co-simulation functions are not in a model-exchange library)
+    FUNCTIONS = tuple(
+        n
+        for n in Instance.FUNCTIONS
+        if n not in ("fmi2DoStep", "fmi2GetBooleanStatus", "fmi2GetRealStatus")
+    )
     HOT_NAMES = ("fmi2SetReal", None, "fmi2GetReal")
     CALL_NAMES = {"fmi2DoStep": _INTEGRATION}
     EVENT_UPDATE = "fmi2NewDiscreteStates"

@@ -50,6 +50,10 @@ class SimulationResult(Result):
         scenario: the scenario as run (overrides, inputs and swaps applied), or None.
         monolithic: True if the rows come from the monolithic reference, not from FMUs.
         wall_time: wall-clock duration of the run [s] (None if unknown).
+        units: column -> unit, from the FMUs' model descriptions (written next to a CSV).
+        integer_names: the Integer, Boolean and Enumeration columns (written as integers).
+        termination: when an FMU asked to end the run early, who and when
+            (:class:`~wmr_cosim.engine.master.Termination`); None otherwise.
     """
 
     def __init__(
@@ -59,8 +63,11 @@ class SimulationResult(Result):
         *,
         monolithic: bool = False,
         wall_time: float | None = None,
+        units: dict[str, str | None] | None = None,
+        integer_names: Sequence[str] = (),
+        termination: Any = None,
     ):
-        super().__init__(data)
+        super().__init__(data, units=units, integer_names=integer_names, termination=termination)
         self.scenario = scenario
         self.monolithic = monolithic
         self.wall_time = wall_time
@@ -421,6 +428,7 @@ def simulate(
     isolate: bool = False,
     timeout: float | None = None,
     fmu_dir: str | Path | None = None,
+    real_time: float | None = None,
 ) -> SimulationResult:
     """Run a scenario (co-simulation of its FMUs, or the monolithic reference).
 
@@ -455,9 +463,13 @@ def simulate(
         timeout: wall-clock limit of the run [s]; implies ``isolate``.
         fmu_dir: where the component FMUs are built and read (None: ``$WMR_COSIM_FMU_DIR``,
             else ``fmus/`` of the checkout).
+        real_time: pace the co-simulation against the wall clock at this many simulated
+            seconds per wall-clock second (1.0: real time; None: as fast as possible); a
+            warning says when it falls behind. Fixed-step algorithms only.
 
     Returns:
-        A :class:`SimulationResult`: the recorded rows and the scenario as run.
+        A :class:`SimulationResult`: the recorded rows and the scenario as run; its
+        ``termination`` says when an FMU asked to end the run early.
 
     Raises:
         ScenarioError: a bad scenario, keyword, parameter name or value.
@@ -507,6 +519,7 @@ def simulate(
             output_csv=Path(output_csv) if output_csv is not None else None,
             progress=progress,
             fmu_logging=fmu_logging,
+            real_time=real_time,
         )
         try:
             with sim:
@@ -518,8 +531,19 @@ def simulate(
                     raw = sim.run()
         except WmrCosimError as err:
             if err.result is not None and not isinstance(err.result, SimulationResult):
-                err.result = SimulationResult(err.result.data, s)
+                err.result = SimulationResult(
+                    err.result.data,
+                    s,
+                    units=err.result.units,
+                    integer_names=tuple(err.result.integer_names),
+                )
             raise
     return SimulationResult(
-        raw.data, s, monolithic=monolithic, wall_time=_time.perf_counter() - started
+        raw.data,
+        s,
+        monolithic=monolithic,
+        wall_time=_time.perf_counter() - started,
+        units=raw.units,
+        integer_names=tuple(raw.integer_names),
+        termination=raw.termination,
     )
