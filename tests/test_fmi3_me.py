@@ -569,3 +569,40 @@ def test_recorded_only_fmi3_outputs_are_current_in_every_row(fmus, step_multiple
     np.testing.assert_allclose(column(res, "a.x"), t, atol=1e-12)
     np.testing.assert_array_equal(column(res, "a.f2"), [1.0] * 4)
     np.testing.assert_array_equal(column(res, "b.i8p"), [2] * 4)  # b.i8 = a.i8p = 1, fed through
+
+
+@pytest.mark.skipif(not shutil.which("gcc"), reason="needs gcc for the C test FMU")
+def test_fmi3_terminate_simulation_ends_the_run_at_the_fmus_time(fmus):
+    res = CoSimulation(
+        [InstanceSpec("a", fmus["Tst3Typed"], parameters={"u": 1.0, "t_end": 0.5})],
+        [],
+        stop_time=1.0,
+        base_step=0.1,
+    ).run()  # no error: the FMU's request ends the run
+    np.testing.assert_allclose(column(res, "time"), np.arange(6) * 0.1, atol=1e-12)
+    np.testing.assert_allclose(column(res, "a.x"), np.arange(6) * 0.1, atol=1e-12)
+    # inside a step (t_end = 0.45): a lone instance gets its last row at t_end, as fmpy does
+    res = CoSimulation(
+        [InstanceSpec("a", fmus["Tst3Typed"], parameters={"u": 1.0, "t_end": 0.45})],
+        [],
+        stop_time=1.0,
+        base_step=0.1,
+    ).run()
+    np.testing.assert_allclose(column(res, "time")[-2:], [0.4, 0.45], atol=1e-12)
+    np.testing.assert_allclose(column(res, "a.x")[-1], 0.45, atol=1e-12)
+
+
+def test_me_terminate_request_at_an_event_ends_the_run_there(fmus):
+    res = CoSimulation(
+        [InstanceSpec("ball", fmus["Tst3Ball"], interface="model-exchange",
+                      parameters={"stop_after": 2})],
+        [],
+        stop_time=2.0,
+        base_step=0.01,
+    ).run()  # fmt: skip
+    t1 = np.sqrt(2 / 9.81)
+    t2 = t1 * (1 + 2 * 0.7)  # the second bounce, inside a step: the last row is there
+    t = column(res, "time")
+    assert abs(t[-1] - t2) < 1e-4  # the located root of a solution computed to rtol 1e-5
+    assert t[-2] < t2 < t[-2] + 0.01
+    assert column(res, "ball.v")[-1] > 0  # after the bounce

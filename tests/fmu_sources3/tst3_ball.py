@@ -13,6 +13,7 @@ from pythonfmu3 import (
     Fmi3Initial,
     Fmi3SlaveBase,
     Fmi3Variability,
+    Int32,
     ModelExchange,
 )
 from pythonfmu3.modelexchange import Fmi3UpdateDiscreteStatesResult
@@ -29,6 +30,8 @@ class Tst3Ball(Fmi3SlaveBase, ModelExchange, CoSimulation):
         self.der_v = -9.81
         self.g = 9.81
         self.e = 0.7
+        self.bounces = 0
+        self.stop_after = 0  # bounces after which the ball asks to end the run (0: never)
         self.register_variable(
             Float64(
                 "time", causality=Fmi3Causality.independent, variability=Fmi3Variability.continuous
@@ -79,6 +82,11 @@ class Tst3Ball(Fmi3SlaveBase, ModelExchange, CoSimulation):
                 )
             )
 
+        self.register_variable(
+            Int32("stop_after", causality=Fmi3Causality.parameter,
+                  variability=Fmi3Variability.fixed, start=0)
+        )  # fmt: skip
+
     def get_continuous_state_derivatives(self):
         self.der_h = self.v
         self.der_v = -self.g
@@ -92,7 +100,11 @@ class Tst3Ball(Fmi3SlaveBase, ModelExchange, CoSimulation):
         if self.h <= 1e-6 and self.v < 0.0:
             self.h = max(self.h, 2.2250738585072014e-308)  # just above the floor, as in the
             self.v = -self.e * self.v  # FMI Reference FMUs' BouncingBall
-        return Fmi3UpdateDiscreteStatesResult(valuesOfContinuousStatesChanged=True)
+            self.bounces += 1
+        return Fmi3UpdateDiscreteStatesResult(
+            valuesOfContinuousStatesChanged=True,
+            terminateSimulation=0 < self.stop_after <= self.bounces,
+        )
 
     def do_step(self, current_time, step_size):
         self.v -= self.g * step_size

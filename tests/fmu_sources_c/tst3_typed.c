@@ -3,7 +3,7 @@
  *   inputs  u (Float64), f (Float32), i8 (Int8), w (UInt16), b (Boolean)
  *   outputs x (Float64) = integral of k u,  f2 (Float32) = 2 f,  i8p (Int8) = i8 + 1,
  *           w2 (UInt16) = 2 w,  steps (Int64) = steps taken,  nb (Boolean) = not b
- *   parameter k (Float64)
+ *   parameters k (Float64), t_end (Float64): at t_end the FMU asks to end the simulation
  *
  * Only the functions the tests call are real; fmpy binds every fmi3* symbol, so the others
  * are generated stubs (tst3_stubs.c, by the test) that return fmi3Error. No FMI header is
@@ -16,10 +16,10 @@
 
 typedef void (*LogFn)(void *env, int status, const char *category, const char *message);
 
-enum { VR_U = 1, VR_F, VR_I8, VR_W, VR_B, VR_X, VR_F2, VR_I8P, VR_W2, VR_STEPS, VR_NB, VR_K };
+enum { VR_U = 1, VR_F, VR_I8, VR_W, VR_B, VR_X, VR_F2, VR_I8P, VR_W2, VR_STEPS, VR_NB, VR_K, VR_T_END };
 
 typedef struct {
-    double u, x, k;
+    double u, x, k, t_end;
     float f;
     int8_t i8;
     uint16_t w;
@@ -33,6 +33,7 @@ void *fmi3InstantiateCoSimulation(const char *name, const char *token, const cha
                                   void *update) {
     Model *m = calloc(1, sizeof(Model));
     m->k = 1.0;
+    m->t_end = 1e300;
     return m;
 }
 void fmi3FreeInstance(void *c) { free(c); }
@@ -43,9 +44,15 @@ int fmi3Terminate(void *c) { return 0; }
 int fmi3DoStep(void *c, double t, double h, bool noPrior, bool *event, bool *terminate,
                bool *early, double *last) {
     Model *m = c;
-    m->x += h * m->k * m->u;
+    double h_done = h;
+    *event = false; *terminate = false; *early = false;
+    if (t + h >= m->t_end) {  /* ask to end the run at t_end (it integrates up to there) */
+        h_done = m->t_end - t;
+        *terminate = true;
+    }
+    m->x += h_done * m->k * m->u;
     m->steps += 1;
-    *event = false; *terminate = false; *early = false; *last = t + h;
+    *last = t + h_done;
     return 0;
 }
 
@@ -57,6 +64,7 @@ int fmi3GetFloat64(void *c, const unsigned int vr[], size_t n, double v[], size_
         case VR_U: v[i] = m->u; break;
         case VR_X: v[i] = m->x; break;
         case VR_K: v[i] = m->k; break;
+        case VR_T_END: v[i] = m->t_end; break;
         default: return 3;
         }
     }
@@ -68,6 +76,7 @@ int fmi3SetFloat64(void *c, const unsigned int vr[], size_t n, const double v[],
     for (size_t i = 0; i < n; i++) {
         if (vr[i] == VR_U) m->u = v[i];
         else if (vr[i] == VR_K) m->k = v[i];
+        else if (vr[i] == VR_T_END) m->t_end = v[i];
         else return 3;
     }
     return 0;

@@ -16,6 +16,7 @@
     <Int64 name="steps" valueReference="10" causality="output" variability="discrete" initial="exact" start="0"/>
     <Boolean name="nb" valueReference="11" causality="output" variability="discrete"/>
     <Float64 name="k" valueReference="12" causality="parameter" variability="fixed" start="1"/>
+    <Float64 name="t_end" valueReference="13" causality="parameter" variability="fixed" start="1e300"/>
   </ModelVariables>
   <ModelStructure>
     <Output valueReference="6" dependencies=""/>

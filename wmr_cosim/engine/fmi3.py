@@ -12,12 +12,14 @@ the value array (row-major) and connect whole.
 The instance is created with ``eventModeUsed = false`` and ``earlyReturnAllowed = false``:
 the FMU handles its events inside ``fmi3DoStep``. Clocks, event mode and scheduled execution
 are refused by the plan (:mod:`wmr_cosim.engine.plan`). An FMU that sets
-``terminateSimulation`` in ``fmi3DoStep`` stops the run with an :class:`FMUError`.
+``terminateSimulation`` in ``fmi3DoStep`` ends the run at its ``lastSuccessfulTime``, as an
+FMI 2.0 FMU's request does (:mod:`wmr_cosim.engine.algorithms`).
 """
 
 from __future__ import annotations
 
 import ctypes
+import logging
 import os
 from pathlib import Path
 from typing import Any
@@ -35,6 +37,8 @@ from fmpy.fmi3 import (
 
 from wmr_cosim.engine.instance import Instance, dispatch_log, ffi, raw_function
 from wmr_cosim.engine.model_description import element_count
+
+log = logging.getLogger(__name__)
 
 # The C type of one element of each FMI 3.0 get/set family (plan.kind of a variable).
 CTYPES: dict[str, Any] = {
@@ -358,6 +362,25 @@ class FMI3Calls:
             self.check(self.fn[call](self.component, vr, nvr, buf, m), call, t)
             dest[:] = values
 
+    termination_request: tuple[float, float] | None = None  # (t of the step, t_s)
+
+    def accept_termination(self: Any, t: float) -> bool:
+        """After a discard from the step at ``t``: did the FMU ask to end the run there?
+
+        True when the step set ``terminateSimulation`` (FMI 3.0) or the model-exchange
+        integration met a request to terminate; :attr:`terminated_at` is then the last time
+        the FMU reached (``lastSuccessfulTime``), kept within the step.
+        """
+        request, self.termination_request = self.termination_request, None
+        if self.terminated_at is not None or request is None or request[0] != t:
+            return False
+        t_s = request[1]
+        if not t <= t_s <= t + self.step_size * (1 + 1e-9) + 1e-12:
+            t_s = t + self.step_size  # an FMU that reports no time: the end of its step
+        self.terminated_at = t_s
+        log.debug("%s asked to end the simulation at t=%s", self.name, t_s)
+        return True
+
     def state_functions(self: Any) -> tuple[Any, Any, Any]:
         """``fmi3GetFMUState``, ``fmi3SetFMUState``, ``fmi3FreeFMUState`` (raw, return status)."""
         names = ("fmi3GetFMUState", "fmi3SetFMUState", "fmi3FreeFMUState")
@@ -439,14 +462,12 @@ class Instance3(FMI3Calls, Instance):
         ) -> int:
             # (the pointers are default arguments: locals are the cheapest lookups)
             status = _f(c, t, h, no_set_prior, _e, _t, _r, _l)
-            if _flags[1]:
-                raise self.error(
-                    "the FMU asked to terminate the simulation (fmi3DoStep set "
-                    "terminateSimulation)",
-                    "fmi3DoStep",
-                    t,
-                    status="terminate",
-                )
+            if _flags[1] and status <= 1:
+                # a request to end the run: reported as a discard, which the algorithm
+                # answers with accept_termination (the FMI 2.0 path's convention)
+                _flags[1] = False
+                self.termination_request = (t, float(_l[0]))
+                return 2  # fmi3Discard
             return status
 
         return step

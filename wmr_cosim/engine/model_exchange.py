@@ -22,7 +22,8 @@ A held input that changed at ``t`` is a discontinuity of the right-hand side, so
 restarted there too (its history would be wrong across it); Integer and Boolean inputs are set
 in event mode, as FMI requires for discrete inputs. After a rollback (adaptive stepping: the
 FMU state is restored at an earlier time) the solver restarts at that time. An FMU that asks to
-terminate the simulation stops the run with an :class:`~wmr_cosim.errors.FMUError`.
+terminate the simulation (in its event iteration or ``completedIntegratorStep``) ends the run
+there, as a co-simulation FMU's request does (:mod:`wmr_cosim.engine.algorithms`).
 """
 
 from __future__ import annotations
@@ -47,6 +48,10 @@ class _HeldInputs:
 
     def apply(self, time: float, **_: Any) -> None:
         pass
+
+
+class _TerminationRequestError(Exception):
+    """The FMU asked to terminate in its event iteration (caught by ``integrate``)."""
 
 
 class ModelExchangeCalls:
@@ -87,12 +92,7 @@ class ModelExchangeCalls:
         for _ in range(MAX_EVENT_ITERATIONS):
             again, terminate, defined, when = self._event_update(t)
             if terminate:
-                raise self.error(
-                    "the FMU asked to terminate the simulation at an event",
-                    self.EVENT_UPDATE,
-                    t,
-                    status="terminate",
-                )
+                raise _TerminationRequestError(t)
             if not again:
                 self.next_event_defined = bool(defined)
                 self.next_event_time = when if defined else math.inf
@@ -112,16 +112,31 @@ class ModelExchangeCalls:
         self._fmu_call("enterContinuousTimeMode", t, self.fmu.enterContinuousTimeMode)
         self._restart = True
 
+    def _terminate_refused(self: Any, t: float, where: str) -> FMUError:
+        return self.error(
+            f"the FMU asked to terminate the simulation {where}; the master ends a run at an "
+            "FMU's request only within a step",
+            self.EVENT_UPDATE,
+            t,
+            status="terminate",
+        )
+
     def exit_initialization(self: Any, t0: float) -> None:
         super().exit_initialization(t0)  # -> event mode (FMI 2.0 and 3.0 alike)
-        self._event_iteration(t0)
+        try:
+            self._event_iteration(t0)
+        except _TerminationRequestError:
+            raise self._terminate_refused(t0, "at its initial event") from None
         self._fmu_call("enterContinuousTimeMode", t0, self.fmu.enterContinuousTimeMode)
         self.time = t0
 
     def set_generic_inputs(self: Any, t: float) -> None:
         # Integer and Boolean inputs are discrete: FMI lets them change in event mode only.
         if self.lifecycle == "initialized":
-            self._handle_event(t, lambda: super(ModelExchangeCalls, self).set_generic_inputs(t))
+            try:
+                self._handle_event(t, lambda: super(ModelExchangeCalls, self).set_generic_inputs(t))
+            except _TerminationRequestError:
+                raise self._terminate_refused(t, "when its discrete inputs changed") from None
         else:
             super().set_generic_inputs(t)
 
@@ -199,19 +214,36 @@ class ModelExchangeCalls:
                     "completedIntegratorStep", time, fmu.completedIntegratorStep
                 )
                 if terminate:
-                    raise self.error(
-                        "the FMU asked to terminate the simulation (completedIntegratorStep)",
-                        "completedIntegratorStep",
-                        time,
-                        status="terminate",
-                    )
+                    return self._request_termination(t, time)
             time_event = time_event and not state_event  # a root before the time event
             if time_event or state_event or step_event:
-                self._handle_event(time)
+                try:
+                    self._handle_event(time)
+                except _TerminationRequestError:
+                    return self._request_termination(t, time)
                 self.solver.reset(time)
                 self._restart = False
         self.time = t_end
         return 0
+
+    termination_request: tuple[float, float] | None = None  # (t of the step, t_s)
+
+    def _request_termination(self: Any, t: float, t_s: float) -> int:
+        """Report the FMU's request to end the run at ``t_s`` as a discard of the step."""
+        self.termination_request = (t, t_s)
+        self.time = math.nan
+        return DISCARD
+
+    def accept_termination(self: Any, t: float) -> bool:
+        """After a discard from the step at ``t``: did the FMU ask to end the run?
+
+        :attr:`terminated_at` is then the time the integration had reached.
+        """
+        request, self.termination_request = self.termination_request, None
+        if self.terminated_at is not None or request is None or request[0] != t:
+            return False
+        self.terminated_at = request[1]
+        return True
 
     def state_functions(self: Any) -> tuple[Any, Any, Any]:
         """Get, set and free the FMU state; setting one restarts the solver at its time."""
