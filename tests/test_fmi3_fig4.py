@@ -1,9 +1,9 @@
 """Fig. 4's closed loop with the FMI 3.0 editions, in a small hand loop over fmpy's FMU objects.
 
-Our master does not run FMI 3.0 yet (``scenarios/paper_fig4_fmi3.toml`` and
-``paper_fig4_me.toml`` await it); this loop runs the scenario's instances, parameters and
-connections (read from ``scenarios/paper_fig4.toml``) in the master's Gauss-Seidel order:
-plant -> path (every 10th step, 10 ms) -> motor -> plant, all stepped at 1 ms. The same loop
+Independent of the master (which runs ``scenarios/paper_fig4_fmi3.toml`` and
+``paper_fig4_me.toml`` in ``tests/test_fig4_fmi3_master.py``), this loop runs the scenario's
+instances, parameters and connections (read from ``scenarios/paper_fig4.toml``) in the
+master's Gauss-Seidel order: plant -> path (every 10th step, 10 ms) -> motor -> plant, all stepped at 1 ms. The same loop
 runs the FMI 2.0 editions, the FMI 3.0 co-simulation editions and the FMI 3.0 plant through
 its Model Exchange interface (fmpy's bundled CVode between the communication points, events
 handled as fmpy's ``simulate_fmu`` does).

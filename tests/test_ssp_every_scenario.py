@@ -25,9 +25,9 @@ from wmr_cosim.scenario.ssp import export_ssp
 ROOT = Path(__file__).resolve().parent.parent
 
 
-# The FMI 3.0 scenarios (paper_fig4_fmi3, paper_fig4_me) wait for the master's FMI 3.0
-# support (issue 20); the SSP export checks a system with the master, and libcosim reads FMI
-# 1.0/2.0 only. Every FMI 2.0 scenario is here.
+# The FMI 3.0 scenarios (paper_fig4_fmi3, paper_fig4_me) are left out: libcosim reads FMI
+# 1.0/2.0 only (their SSP export and re-import: tests/test_fig4_fmi3_master.py). Every
+# FMI 2.0 scenario is here.
 def _fmi2_only(path: Path) -> bool:
     instances = tomllib.loads(path.read_text()).get("instances", {})
     return all(table.get("fmi_version", "2.0") == "2.0" for table in instances.values())
