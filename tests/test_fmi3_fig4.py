@@ -2,11 +2,11 @@
 
 Independent of the master (which runs ``scenarios/paper_fig4_fmi3.toml`` and
 ``paper_fig4_me.toml`` in ``tests/test_fig4_fmi3_master.py``), this loop runs the scenario's
-instances, parameters and connections (read from ``scenarios/paper_fig4.toml``) in the
-master's Gauss-Seidel order: plant -> path (every 10th step, 10 ms) -> motor -> plant, all stepped at 1 ms. The same loop
-runs the FMI 2.0 editions, the FMI 3.0 co-simulation editions and the FMI 3.0 plant through
-its Model Exchange interface (fmpy's bundled CVode between the communication points, events
-handled as fmpy's ``simulate_fmu`` does).
+instances, parameters and connections (read from ``scenarios/paper_fig4.toml``) in the master's
+Gauss-Seidel order: plant -> path (every 10th step, 10 ms) -> motor -> plant, all stepped at 1
+ms. The same loop runs the FMI 2.0 editions, the FMI 3.0 co-simulation editions and the FMI 3.0
+plant through its Model Exchange interface (fmpy's bundled CVode between the communication
+points, events handled as fmpy's ``simulate_fmu`` does).
 
 Oracles: the analytic triple-pole solution of eq. (12) (the issue's acceptance: max |e_y -
 eq. (12)| <= 5 mm, |e_y(20 s)| <= 1 mm) and the three plant editions against each other.
