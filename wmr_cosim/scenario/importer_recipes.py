@@ -100,7 +100,7 @@ def write_host_config(scenario: Any, folder: str | Path) -> tuple[Path, list[str
     """Unzip a scenario's FMUs into ``folder`` and write the C host's ``host.cfg`` there.
 
     The format is described at the top of ``tests/c_host/cosim_host.c``. Parameters must be
-    Real, Integer or Boolean and sources constant (what the C host knows).
+    Real, Integer or Boolean and sources constant or steps (what the C host knows).
 
     Args:
         scenario: a :class:`~wmr_cosim.scenario.Scenario` (its FMUs are built if needed).
@@ -114,7 +114,7 @@ def write_host_config(scenario: Any, folder: str | Path) -> tuple[Path, list[str
     """
     import fmpy
 
-    from wmr_cosim.engine.sources import Constant
+    from wmr_cosim.engine.sources import Constant, Step
     from wmr_cosim.errors import ScenarioError
 
     folder = Path(folder).resolve()  # the C host needs absolute paths and file:// URIs
@@ -158,13 +158,19 @@ def write_host_config(scenario: Any, folder: str | Path) -> tuple[Path, list[str
         inst, var = c.target.split(".", 1)
         lines.append(f"feed {index[inst]} {refs[inst][var].valueReference} {slots[c.source]}")
     for target, source in sim.sources.items():
-        if not isinstance(source, Constant):
+        if not isinstance(source, Constant | Step):
             raise ScenarioError(
-                f"the C host knows constant sources only, got {source!r}",
+                f"the C host knows constant and step sources only, got {source!r}",
                 field=f"sources.{target}",
             )
         inst, var = target.split(".", 1)
-        lines.append(f"const {index[inst]} {refs[inst][var].valueReference} {source.value!r}")
+        vr = refs[inst][var].valueReference
+        if isinstance(source, Step):
+            lines.append(
+                f"stepsource {index[inst]} {vr} {source.time!r} {source.before!r} {source.after!r}"
+            )
+        else:
+            lines.append(f"const {index[inst]} {vr} {source.value!r}")
     lines.append(f"slots {len(slots) + 1}")
     lines.append("order " + " ".join(str(index[n]) for n in sim.execution_order()))
     lines += [f"record {slot} {name}" for name, slot in slots.items()]
