@@ -14,7 +14,8 @@ And the model-exchange path: the bouncing ball of the tests (pythonfmu3, ME) thr
 master (fmpy's CVode between 1 ms points) against ``fmpy.simulate_fmu`` on the same FMU and
 grid. Medians of alternating repeats.
 
-With ``--fig4-fmus DIR`` (our FMI 2.0 FMUs in DIR, the FMI 3.0 editions in DIR/fmi3) it adds
+With ``--fig4-fmus DIR`` (our FMI 2.0 FMUs in DIR, the FMI 3.0 editions in DIR/fmi3: ``fmus``
+after ``python build.py``) it adds
 the Fig. 4 scenario at 1 ms: FMI 2.0 editions, FMI 3.0 editions (master and bare loop each)
 and the FMI 3.0 plant as model exchange under the master's CVode (rtol 1e-8, max step 1 ms).
 
