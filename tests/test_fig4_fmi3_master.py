@@ -85,3 +85,25 @@ def test_fmi3_scenarios_survive_ssp_export_and_import(built_fmus, tmp_path, name
         b = sim.run()
     for column in a.names:
         np.testing.assert_array_equal(np.asarray(a[column]), np.asarray(b[column]))
+
+
+@pytest.mark.parametrize("fmi_version", ["2.0", "3.0"])
+def test_native_plant_through_model_exchange_agrees_with_its_co_simulation(built_fmus, fmi_version):
+    from dataclasses import replace
+
+    from wmr_cosim.engine.solver_options import SolverSettings
+
+    base = replace(load(SCENARIOS / "paper_fig4_native.toml"), stop_time=5.0)
+    for inst in base.instances.values():
+        inst.fmi_version = fmi_version
+    me = replace(base, instances={k: replace(v) for k, v in base.instances.items()})
+    me.instances["plant"].interface = "model-exchange"
+    me.instances["plant"].solver = SolverSettings(rtol=1e-8, max_step=1e-3)
+    runs = []
+    for scenario in (base, me):
+        with scenario.cosimulation(rebuild=False) as sim:
+            kinds = sim.instance_kinds()
+            runs.append(sim.run())
+    assert kinds["plant"] == (fmi_version, "model-exchange")
+    e_cs, e_me = (np.asarray(r["path.e_y"]) for r in runs)
+    assert np.max(np.abs(e_me - e_cs)) <= 1e-6  # the free motion of Fig. 4 (module docstring)
