@@ -107,3 +107,20 @@ def test_native_plant_through_model_exchange_agrees_with_its_co_simulation(built
     assert kinds["plant"] == (fmi_version, "model-exchange")
     e_cs, e_me = (np.asarray(r["path.e_y"]) for r in runs)
     assert np.max(np.abs(e_me - e_cs)) <= 1e-6  # the free motion of Fig. 4 (module docstring)
+
+
+def test_compare_runs_variants_of_the_me_scenario(built_fmus, tmp_path):
+    from wmr_cosim.studies.compare import Variant, compare
+
+    scenario = load(SCENARIOS / "paper_fig4_me.toml")
+    result = compare(
+        scenario,
+        {"k2": Variant(params={"path.k": 2.0})},
+        stop_time=1.0,
+        plot=False,
+        out_dir=tmp_path,
+    )
+    base, k2 = result.runs
+    assert base.label == "base" and k2.label == "k2"
+    # a faster path loop (k = 2 1/s) pulls the cross-track error in faster
+    assert k2.metrics["final_cross_track"] < base.metrics["final_cross_track"]
