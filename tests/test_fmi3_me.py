@@ -606,3 +606,25 @@ def test_me_terminate_request_at_an_event_ends_the_run_there(fmus):
     assert abs(t[-1] - t2) < 1e-4  # the located root of a solution computed to rtol 1e-5
     assert t[-2] < t2 < t[-2] + 0.01
     assert column(res, "ball.v")[-1] > 0  # after the bounce
+
+
+def test_sweep_runs_an_fmi3_me_instance_over_a_grid(fmus, tmp_path):
+    import csv
+
+    from wmr_cosim.studies.sweep import run_sweep
+
+    base = write_ball_scenario(
+        tmp_path,
+        fmus["Tst3Ball"],
+        'interface = "model-exchange"\n[instances.ball.solver]\nrtol = 1e-7\n',
+    )
+    sweep = tmp_path / "sweep.toml"
+    sweep.write_text(f'base = "{base.name}"\n[grid]\n"ball.e" = [0.5, 0.9]\n')
+    out = tmp_path / "out"
+    outcome = run_sweep(sweep, out, workers=1, progress=False, plots=False)
+    assert outcome.counts["ok"] == 2 and sum(outcome.counts.values()) == 2
+    with open(out / "sweep.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["status"] for r in rows] == ["ok", "ok"]
+    assert [float(r["ball.e"]) for r in rows] == [0.5, 0.9]
+    assert all(float(r["t_end"]) == pytest.approx(1.5) for r in rows)
