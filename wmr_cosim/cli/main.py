@@ -161,17 +161,20 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
         print(describe_fmu(args.scenario))
         return 0
+    from wmr_cosim.engine.loops import LoopCoSimulation
+
     scenario = load(args.scenario or default_scenario())
     sim = scenario.cosimulation()
     refused: AlgebraicLoopError | None = None
     order: list[str] = []
     with sim:
+        kinds = sim.instance_kinds()
         try:
             sim.check()
             order = sim.execution_order()
         except AlgebraicLoopError as err:  # listed below, then reported as before
             refused = err
-        found = sim.found_loops() if hasattr(sim, "found_loops") else []
+        found = sim.found_loops() if isinstance(sim, LoopCoSimulation) else []
     print(f"scenario {scenario.name}: {scenario.description}")
     print(
         f"  time {scenario.start_time:g} .. {scenario.stop_time:g} s, base step "
@@ -180,7 +183,18 @@ def _cmd_info(args: argparse.Namespace) -> int:
     print("  instances:")
     for inst in scenario.instances.values():
         step = inst.step_multiple * scenario.base_step
-        print(f"    {inst.name:10s} {inst.fmu:24s} step {step:g} s ({inst.step_multiple} x base)")
+        version, interface = kinds[inst.name]
+        print(
+            f"    {inst.name:10s} {inst.fmu:24s} step {step:g} s ({inst.step_multiple} x base), "
+            f"FMI {version} {interface}"
+        )
+        if inst.solver is not None:
+            solver = inst.solver
+            max_step = "1/50 of the run" if solver.max_step is None else f"{solver.max_step:g} s"
+            print(
+                f"      solver {solver.method}, relative tolerance "
+                f"{solver.rtol:g}, max step {max_step}"
+            )
         for key, value in inst.parameters.items():
             print(f"      {key} = {value!r}")
     print("  connections:")
