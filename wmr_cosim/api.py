@@ -639,12 +639,9 @@ def simulate(
         )
         try:
             with sim:
-                if isolate or timeout is not None:
-                    from .isolate import run_isolated
+                from .isolate import run_here_or_isolated
 
-                    raw = run_isolated(sim, timeout=timeout)
-                else:
-                    raw = sim.run()
+                raw = run_here_or_isolated(sim, isolate=isolate, timeout=timeout)
         except WmrCosimError as err:
             if err.result is not None and not isinstance(err.result, SimulationResult):
                 err.result = SimulationResult(err.result.data, s)

@@ -84,12 +84,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         )
         try:
             with sim:
-                if args.isolate or args.timeout is not None:
-                    from .isolate import run_isolated  # a crashing or hanging FMU: see there
+                from .isolate import run_here_or_isolated  # crashing or hanging FMUs: see there
 
-                    result = run_isolated(sim, timeout=args.timeout)
-                else:
-                    result = sim.run()
+                result = run_here_or_isolated(sim, isolate=args.isolate, timeout=args.timeout)
         except FMUError as err:
             print(f"wmr-cosim: error: {err}", file=sys.stderr)
             print(f"wmr-cosim: results up to the failure are in {csv_path}", file=sys.stderr)

@@ -46,14 +46,15 @@ from wmr_cosim.results import Result, partial_path
 if TYPE_CHECKING:
     from wmr_cosim.master import CoSimulation
 
-__all__ = ["IsolatedRunError", "run_isolated"]
+__all__ = ["IsolatedRunError", "run_here_or_isolated", "run_isolated"]
 
 log = logging.getLogger(__name__)
 
 _STACK_FRAMES = 4  # innermost frames quoted in an IsolatedRunError
 _DUMP_WAIT = 1.0  # s to let the child dump its stack before it is killed
 _FRAME = re.compile(r'^\s*File "(?P<file>[^"]+)", line (?P<line>\d+) in (?P<func>\S+)')
-_EXTRACTED = re.compile(r"wmr_cosim_[^/\\]+[/\\]\d+_(?P<instance>[^/\\]+)[/\\]resources[/\\]")
+# the master's extraction folder of an FMU: wmr_cosim_XXXX/<index of its first instance>/
+_EXTRACTED = re.compile(r"wmr_cosim_[^/\\]+[/\\](?P<index>\d+)[/\\]resources[/\\]")
 
 
 class IsolatedRunError(WmrCosimError):
@@ -122,6 +123,27 @@ def run_isolated(
         shutil.rmtree(root, ignore_errors=True)
 
 
+def run_here_or_isolated(
+    sim: CoSimulation, *, isolate: bool = False, timeout: float | None = None
+) -> Result:
+    """Run ``sim`` in this process, or in a child process if asked or if it must.
+
+    It must when one of its pythonfmu FMUs would run code another FMU already loaded into
+    this process under the same module name (``sim.module_clashes()``,
+    :mod:`wmr_cosim.module_clash`); that is said in a warning.
+    """
+    if isolate or timeout is not None:
+        return run_isolated(sim, timeout=timeout)
+    clashes = sim.module_clashes()
+    if clashes:
+        log.warning(
+            "running this co-simulation in its own process (as with --isolate): %s",
+            clashes[0],
+        )
+        return run_isolated(sim)
+    return sim.run()
+
+
 def _supervise(
     sim: CoSimulation, payload: bytes, root: Path, timeout: float | None, python: str
 ) -> Result:
@@ -173,7 +195,7 @@ def _supervise(
     message = f"the co-simulation process {what} after {wall:.3g} s of wall time"
     if stack:
         message += "; it was in: " + " <- ".join(stack)
-        instance = _instance_in(stack)
+        instance = _instance_in(stack, [spec.name for spec in sim.instances])
         if instance:
             message += f" (code of the FMU extracted for instance '{instance}')"
     csv, rows, t_last = _finish_partial(sim.output_csv)
@@ -256,11 +278,11 @@ def _parse_stack(path: Path) -> list[str]:
     return [text for _, text in threads[0][:_STACK_FRAMES]] if threads else []
 
 
-def _instance_in(stack: list[str]) -> str | None:
+def _instance_in(stack: list[str], instances: list[str]) -> str | None:
     for frame in stack:
         match = _EXTRACTED.search(frame)
-        if match:
-            return match["instance"]
+        if match and int(match["index"]) < len(instances):
+            return instances[int(match["index"])]
     return None
 
 

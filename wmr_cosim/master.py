@@ -83,7 +83,7 @@ from fmpy.fmi2 import (
     fmi2ValueReference,
 )
 
-from wmr_cosim import graph
+from wmr_cosim import graph, module_clash
 from wmr_cosim.archive import ArchiveError, UnsafeArchiveError, check_archive, safe_extract
 from wmr_cosim.errors import (
     AlgebraicLoopError,
@@ -94,6 +94,7 @@ from wmr_cosim.errors import (
     ScenarioError,
     WmrCosimError,
 )
+from wmr_cosim.extraction_paths import check_host_path, extraction_folder
 from wmr_cosim.results import Recorder, Result, RowWriter
 
 __all__ = [
@@ -233,6 +234,8 @@ class _InstancePlan:
     # the first n_connected_real Real reads feed other instances' inputs; the rest are
     # only recorded and need reading only at recording steps
     n_connected_real: int = 0
+    # pythonfmu FMUs: the modules the FMU imports into the process -> digest of their code
+    modules: dict[str, str] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
@@ -256,6 +259,10 @@ class _Plan:
         )
 
 
+def _is_pythonfmu(md: Any) -> bool:
+    return str(md.generationTool or "").startswith("PythonFMU")
+
+
 def _other_platform_binary(name: str) -> bool:
     """An FMU entry the run never loads: a binary for another platform (not extracted)."""
     parts = name.split("/")
@@ -265,6 +272,7 @@ def _other_platform_binary(name: str) -> bool:
 # Model descriptions read in this process, keyed by (path, mtime, size), oldest first: a
 # sweep's runs or repeated runs in one session parse each FMU's XML once.
 _MD_CACHE: dict[tuple[Path, int, int], Any] = {}
+_MODULES_CACHE: dict[tuple[Path, int, int], dict[str, str]] = {}
 _MD_CACHE_SIZE = 64
 
 
@@ -379,7 +387,7 @@ def guard_pythonfmu_module(md: Any, unzipdir: str | Path) -> None:
     interpreter anyway) and its dict gets one extra reference per instantiation. With a fixed
     pythonfmu the extra references leak, which is harmless: modules live until exit anyway.
     """
-    if not str(md.generationTool or "").startswith("PythonFMU"):
+    if not _is_pythonfmu(md):
         return
     resources = str(Path(unzipdir) / "resources")
     try:
@@ -863,6 +871,30 @@ class CoSimulation:
         self._md_cache[key] = md
         return md
 
+    @staticmethod
+    def _fmu_modules(ip: _InstancePlan) -> dict[str, str]:
+        path = ip.spec.fmu
+        stat = path.stat()
+        key = (path.resolve(), stat.st_mtime_ns, stat.st_size)
+        if key not in _MODULES_CACHE:
+            if len(_MODULES_CACHE) >= _MD_CACHE_SIZE:
+                _MODULES_CACHE.pop(next(iter(_MODULES_CACHE)))
+            _MODULES_CACHE[key] = module_clash.fmu_modules(path, ip.md.generationTool)
+        return _MODULES_CACHE[key]
+
+    def module_clashes(self) -> list[str]:
+        """Why this co-simulation cannot run in this process (empty: it can).
+
+        A pythonfmu FMU whose module this process already imported from different code would
+        silently run that code (:mod:`wmr_cosim.module_clash`); such a run belongs in a
+        process of its own (:func:`wmr_cosim.isolate.run_isolated`).
+        """
+        return [
+            why
+            for ip in self._plan().instances
+            for why in module_clash.clashes_in_process(ip.name, ip.spec.fmu, ip.modules)
+        ]
+
     def _plan(self) -> _Plan:
         n_steps, record_every = self._check_time_grid()
         if self.algorithm not in ALGORITHMS:
@@ -890,6 +922,12 @@ class CoSimulation:
             )
         for ip in plans.values():
             self._plan_parameters(ip)
+            ip.modules = self._fmu_modules(ip)
+        clashes = module_clash.clashes_between(
+            (ip.name, ip.spec.fmu, ip.modules) for ip in plans.values()
+        )
+        if clashes:
+            raise module_clash.ModuleClashError(clashes[0][1], path=clashes[0][0])
 
         # Connections and sources: resolve, type-check, and collect what each instance reads.
         fed: dict[str, str] = {}
@@ -1195,12 +1233,18 @@ class CoSimulation:
         ``err.result``, and ``output_csv`` (if given) holds them too.
         """
         plan = self._plan()
+        for ip in plan.instances:
+            clashes = module_clash.clashes_in_process(ip.name, ip.spec.fmu, ip.modules)
+            if clashes:
+                raise module_clash.ModuleClashError(clashes[0], path=ip.spec.fmu)
         recorder = Recorder(plan.record_names, plan.n_rows)
         tmp = Path(tempfile.mkdtemp(prefix="wmr_cosim_"))
         self._tmpdirs.append(tmp)
         slaves: list[_Slave] = []
         writer: RowWriter | None = None
         try:
+            if any(_is_pythonfmu(ip.md) for ip in plan.instances):
+                check_host_path(tmp.absolute())  # before any FMU is called: it would crash
             if self.output_csv is not None:
                 writer = RowWriter(self.output_csv, plan.record_names)
             self._instantiate(plan, tmp, slaves)  # fills slaves as it goes, for cleanup
@@ -1263,7 +1307,7 @@ class CoSimulation:
         for k, ip in enumerate(plan.instances):
             path = ip.spec.fmu.resolve()
             if path not in unzipped:
-                target = tmp / f"{k}_{ip.name}"
+                target = extraction_folder(tmp, k)  # never the instance name (a crash)
                 try:
                     unzipped[path] = safe_extract(path, target, skip=_other_platform_binary)
                 except ArchiveError as exc:
@@ -1272,6 +1316,7 @@ class CoSimulation:
                     ) from exc
             slave = _Slave(ip, self.base_step)
             slaves.append(slave)
+            module_clash.remember(ip.spec.fmu, ip.modules)  # before pythonfmu imports them
             slave.load(unzipped[path], self.fmu_logging)
 
     def _initialize(self, plan: _Plan, slaves: list[_Slave], recorder: Recorder) -> np.ndarray:

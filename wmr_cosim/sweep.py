@@ -1023,6 +1023,11 @@ def _typed_start(text: str) -> Any:
 # Run servers: the processes in which the co-simulations actually run.
 
 
+# A run server's answer when the run's FMUs clash with modules it has loaded: the server ends
+# and the parent runs the task in a new one (wmr_cosim/module_clash.py).
+_FRESH_PROCESS = "fresh_process"
+
+
 def _send(fh: IO[bytes], obj: Any) -> None:
     blob = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
     fh.write(struct.pack("<Q", len(blob)) + blob)
@@ -1076,7 +1081,12 @@ def _serve() -> None:
             sys.stderr.flush()
             os._exit(0)
         print(f"--- run {task['index']} ({task['run_id']})", file=sys.stderr, flush=True)
-        _send(answers, _execute(task))
+        reply = _execute(task)
+        _send(answers, reply)
+        if reply["status"] == _FRESH_PROCESS:  # the parent starts a new server for this run
+            answers.close()
+            sys.stderr.flush()
+            os._exit(0)
 
 
 def _execute(task: dict[str, Any]) -> dict[str, Any]:
@@ -1091,6 +1101,10 @@ def _execute(task: dict[str, Any]) -> dict[str, Any]:
         scenario = task["scenario"]
         runnable = _with_fmus(scenario, task["fmus"])
         with runnable.cosimulation(rebuild=False, fmu_logging=task["fmu_logging"]) as sim:
+            clashes = sim.module_clashes()
+            if clashes:  # an earlier run loaded another build of a module (module_clash.py)
+                print(f"needs a fresh process: {clashes[0]}", file=sys.stderr, flush=True)
+                return {"status": _FRESH_PROCESS, "error": clashes[0], "wall_time": 0.0}
             result = sim.run()
         # from the scenario as written: the eq. (12) metric needs to know our path controller
         reply["metrics"] = variant_metrics(result, scenario, Roles(**task["roles"]))
@@ -1182,6 +1196,14 @@ class _Server:
         if reply is not None:
             if self._expired:  # answered just as the timer fired: it is being killed anyway
                 self.kill()
+            elif reply.get("status") == _FRESH_PROCESS:
+                # this server loaded another build of one of the run's pythonfmu modules: it
+                # has ended; run the task once more in a new server (a fresh interpreter)
+                self.proc.wait()
+                self.proc = None
+                if not task.get("fresh"):
+                    return self.run({**task, "fresh": True}, timeout)
+                reply = {**reply, "status": "error"}  # cannot happen in a fresh process
             return reply
         if self._aborted:  # killed by abort(): not a crash of the run
             self.proc = None
