@@ -717,9 +717,19 @@ class _Slave:
             dest[:] = values
 
     def shutdown(self, t: float) -> FMUError | None:
-        """Terminate (if initialized) and free, unless the instance failed; return any error."""
+        """Terminate (if initialized) and free, unless the instance failed; return any error.
+
+        A failed instance is never called again (a pythonfmu instance crashes the process on
+        the next call), but its copy of the shared library is unloaded: each run extracts and
+        loads its own copy, and a process that kept them (a sweep's run server) gained 8
+        memory mappings per failed run up to the system's limit.
+        """
         error = None
-        if self.failed or self.freed or self.fmu is None:
+        if self.freed or self.fmu is None:
+            return None
+        if self.failed:
+            self.fmu.freeLibrary()  # dlclose only: no FMI call on the failed instance
+            self.freed = True
             return None
         if self.lifecycle == "initialized":
             status = self.fn["fmi2Terminate"](self.component)
