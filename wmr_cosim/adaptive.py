@@ -775,6 +775,8 @@ class _AdaptiveEngine(CoSimulation):
                     after_reject = False
                     if k == next_record:
                         state[0] = t0 + k * q
+                        if count >= len(rows):  # the recorder grows as rows come
+                            rows = recorder.grow()
                         take(state, rec_slots, out=rows[count], mode="clip")
                         count += 1
                         recorder.count = count

@@ -13,7 +13,9 @@ import logging
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
+from . import output_folder
 from .errors import FMUError, WmrCosimError
 
 EXIT_USER_ERROR = 2
@@ -60,13 +62,25 @@ def _print(args: argparse.Namespace, text: str) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from . import robot
     from .scenario import load, parse_override
 
     scenario = load(args.scenario or default_scenario())  # TOML, or SSP by suffix
     scenario = scenario.with_overrides(dict(parse_override(s) for s in args.set))
-    out_dir = Path(args.out or Path("results") / scenario.name)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    # absolute before any FMU runs (one may chdir); locked: one run per folder at a time
+    out_dir = output_folder.prepare(args.out or Path("results") / scenario.name, "--out")
+    with output_folder.FolderLock(out_dir, "wmr-cosim run"):
+        stale = [f"{scenario.name}_{kind}.png" for kind in scenario.plots]
+        moved = output_folder.set_aside_stale(
+            out_dir, ["results.csv", "summary.json", "steps.csv", "steps.png", *stale]
+        )
+        if moved:
+            _print(args, f"  results of an earlier run moved to {moved[0].parent}")
+        return _run_into(args, scenario, out_dir)
+
+
+def _run_into(args: argparse.Namespace, scenario: Any, out_dir: Path) -> int:
+    from . import robot
+
     csv_path = out_dir / "results.csv"
     started = time.perf_counter()
     if args.monolithic:
@@ -146,6 +160,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     from fmpy.validation import validate_fmu
 
     from . import build
+    from .archive import ArchiveError, check_archive
 
     paths = [Path(p) for p in args.fmus]
     if not paths:
@@ -156,6 +171,13 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         if not path.is_file():
             print(f"{path}: no such file", file=sys.stderr)
             failed += 1
+            continue
+        try:  # the archive checks `run` applies (path traversal, links, zip bombs) come first
+            check_archive(path)
+        except ArchiveError as err:
+            failed += 1
+            print(f"{path}: 1 problem(s)")
+            print(f"  {err.reason}")
             continue
         problems = validate_fmu(str(path))
         if problems:
@@ -269,9 +291,19 @@ def main(argv: list[str] | None = None) -> int:
     except WmrCosimError as err:
         print(f"wmr-cosim: error: {err}", file=sys.stderr)
         return EXIT_USER_ERROR
+    except OSError as err:  # a file the command reads or writes: name it, no traceback
+        print(f"wmr-cosim: error: {_os_error_text(err)}", file=sys.stderr)
+        return EXIT_USER_ERROR
     except KeyboardInterrupt:
         print("wmr-cosim: interrupted", file=sys.stderr)
         return 130
+
+
+def _os_error_text(err: OSError) -> str:
+    where = f"{err.filename}: " if err.filename is not None else ""
+    if err.filename2 is not None:
+        where = f"{err.filename} -> {err.filename2}: "
+    return f"{where}{err.strerror or err}"
 
 
 def entry() -> None:

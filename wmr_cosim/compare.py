@@ -53,7 +53,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import FMUError, ScenarioError
+from .errors import FMUError, FMULoadError, ScenarioError
 from .metrics import METRICS, path_metrics
 from .results import Result
 from .scenario import COMPONENT_NAMES, Scenario
@@ -314,8 +314,6 @@ def parse_swap(text: str, instances: Sequence[str] | None = None) -> tuple[str, 
 
 def _variables_of(fmu: str, scenario: Scenario, fmu_dir: Path | None) -> set[str]:
     """Names of the variables of an FMU (a component, built if stale, or a file)."""
-    import fmpy
-
     from . import build
 
     if fmu in COMPONENT_NAMES:
@@ -325,7 +323,11 @@ def _variables_of(fmu: str, scenario: Scenario, fmu_dir: Path | None) -> set[str
         path = Path(fmu).expanduser()
         if not path.is_absolute() and scenario.path is not None:
             path = scenario.path.parent / path
-    md = fmpy.read_model_description(str(path))
+    from .master import read_checked_model_description
+
+    if not path.is_file():
+        raise FMULoadError("FMU not found", path=path)
+    _names, md = read_checked_model_description(path)
     return {v.name for v in md.modelVariables}
 
 

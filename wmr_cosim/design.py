@@ -50,7 +50,7 @@ from wmr_components.path_controller.slave import PORTS as PATH_PORTS
 from wmr_components.tricycle_plant import model as plant_model
 from wmr_components.tricycle_plant.slave import PORTS as PLANT_PORTS
 
-from . import graph
+from . import graph, output_folder
 from .errors import ScenarioError, WmrCosimError
 from .roles import paper_roles, port_defaults
 from .scenario import Scenario, load_scenario
@@ -228,9 +228,18 @@ def design_gains(
         raise DesignError(f"--k {k!r}: the path pole must be a positive number [1/s]")
     if not (math.isfinite(separation) and separation > 1.0):
         raise DesignError(f"--separation {separation!r}: must be a number > 1")
-    path = path_model.PathGains.triple_pole(k)
-    kv = separation * path.kp
-    ka = max(m.ka_for(separation * kv) for m in motor_models(p))
+    try:
+        path = path_model.PathGains.triple_pole(k)
+        kv = separation * path.kp
+        ka = max(m.ka_for(separation * kv) for m in motor_models(p))
+        finite = all(math.isfinite(g) for g in (path.kp, path.k1, path.k0, kv, ka))
+    except OverflowError:  # k**3 of a huge k
+        finite = False
+    if not finite:
+        raise DesignError(
+            f"k = {k!r}, N = {separation!r}: the gains overflow the float range (k0 = k^3, "
+            "ka grows with N^2 k); choose a smaller k or N"
+        )
     if ka <= 0.0:
         raise DesignError(f"k = {k!r}, N = {separation!r}: no positive ka reaches N kv")
     return Gains(kp=path.kp, k1=path.k1, k0=path.k0, kv=kv, ka=ka, k=k)
@@ -1806,10 +1815,23 @@ def _cmd_design(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.tolerance) and args.tolerance > 0.0):
         raise DesignError(f"--tolerance {args.tolerance!r}: must be a positive fraction")
     if args.write:
+        if Path(args.write).is_dir():
+            raise DesignError(f"--write {args.write}: is a folder; give the new scenario's file")
         setup = loop_setup(scenario)  # --write needs the whole loop: fail before the work
-    report = run_design(
-        scenario, args.k, args.separation, args.tolerance, scenario_gains=args.scenario_gains
-    )
+    out_dir = None
+    if args.out or not args.no_plot:  # made (or refused) before the work
+        out_dir = output_folder.prepare(
+            args.out or Path("results") / f"{scenario.name}_design", "--out"
+        )
+    try:
+        report = run_design(
+            scenario, args.k, args.separation, args.tolerance, scenario_gains=args.scenario_gains
+        )
+    except (ArithmeticError, np.linalg.LinAlgError, ValueError) as err:
+        raise DesignError(
+            f"the design cannot be computed for these numbers ({type(err).__name__}: {err}); "
+            "are --k and --separation within a physical range?"
+        ) from None
     print(format_report(report))
     if args.write:
         source = scenario.path.name if scenario.path else scenario.name
@@ -1821,9 +1843,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
             f"{report.separation:g}` applied to {source}",
         )
         print(f"\nwrote {out} (the scenario with the designed gains)")
-    if args.out or not args.no_plot:
-        out_dir = Path(args.out or Path("results") / f"{scenario.name}_design")
-        out_dir.mkdir(parents=True, exist_ok=True)
+    if out_dir is not None:
         summary = out_dir / "design.json"
         summary.write_text(json.dumps(report.to_json(), indent=2) + "\n")
         print(f"\n  summary: {summary}")

@@ -95,7 +95,7 @@ from wmr_cosim.errors import (
     WmrCosimError,
 )
 from wmr_cosim.extraction_paths import check_host_path, extraction_folder
-from wmr_cosim.results import Recorder, Result, RowWriter
+from wmr_cosim.results import Recorder, Result, ResultsWriteError, RowWriter
 
 __all__ = [
     "ALGORITHMS",
@@ -104,6 +104,7 @@ __all__ = [
     "Connection",
     "InstanceSpec",
     "guard_pythonfmu_module",
+    "read_checked_model_description",
 ]
 
 log = logging.getLogger(__name__)
@@ -257,6 +258,26 @@ class _Plan:
         return (
             self.n_steps // self.record_every + 1 + (1 if self.n_steps % self.record_every else 0)
         )
+
+
+def read_checked_model_description(path: Path) -> tuple[set[str], Any]:
+    """(entry names, model description) of an FMU, after the archive checks.
+
+    The one way an FMU's archive is opened before a run (the master, ``compare --swap``,
+    sweeps, the SSP loader): escaping entries, links and zip bombs are refused
+    (:func:`wmr_cosim.archive.check_archive`) before fmpy reads it, and every failure,
+    a file that is not a ZIP included, is an :class:`FMULoadError` naming the path.
+    """
+    try:
+        names = {info.filename for info in check_archive(path)}
+        md = fmpy.read_model_description(str(path), validate=False)
+    except UnsafeArchiveError as exc:
+        raise FMULoadError(exc.reason, path=path) from exc
+    except ArchiveError as exc:
+        raise FMULoadError(f"cannot read the FMU: {exc.reason}", path=path) from exc
+    except Exception as exc:
+        raise FMULoadError(f"cannot read the FMU: {exc}", path=path) from exc
+    return names, md
 
 
 def _is_pythonfmu(md: Any) -> bool:
@@ -847,16 +868,7 @@ class CoSimulation:
         key = (path.resolve(), stat.st_mtime_ns, stat.st_size)
         if key in self._md_cache:
             return self._md_cache[key]
-        try:
-            # untrusted archive: refuse escaping entries, links and zip bombs before reading it
-            names = {info.filename for info in check_archive(path)}
-            md = fmpy.read_model_description(str(path), validate=False)
-        except UnsafeArchiveError as exc:
-            raise FMULoadError(exc.reason, path=path) from exc
-        except ArchiveError as exc:
-            raise FMULoadError(f"cannot read the FMU: {exc.reason}", path=path) from exc
-        except Exception as exc:
-            raise FMULoadError(f"cannot read the FMU: {exc}", path=path) from exc
+        names, md = read_checked_model_description(path)
         if md.fmiVersion != "2.0":
             raise FMULoadError(
                 f"FMI version {md.fmiVersion} is not supported; the master runs FMI 2.0 only",
@@ -1274,8 +1286,15 @@ class CoSimulation:
             if tmp in self._tmpdirs:
                 self._tmpdirs.remove(tmp)
         if writer is not None:
-            writer.write(recorder.rows[writer.rows_written : recorder.count])
-            writer.close()
+            try:
+                writer.write(recorder.rows[writer.rows_written : recorder.count])
+                writer.close()
+            except ResultsWriteError as exc:  # the disk filled up at the very end
+                path, rows = writer.salvage()
+                if path is not None:
+                    exc.append_detail(f"the {rows} complete rows written were kept in {path}")
+                exc.result = recorder.result()
+                raise
         return recorder.result()
 
     def _abort(
@@ -1292,7 +1311,11 @@ class CoSimulation:
                 log.warning("while stopping after a failure: %s", error)
         count = recorder.count
         detail = None
-        if writer is not None:
+        if writer is not None and writer.failed:  # the disk is full: keep what reached it
+            path, rows = writer.salvage()
+            if path is not None:
+                detail = f"the {rows} complete rows written before were kept in {path}"
+        elif writer is not None:
             try:
                 if count:
                     writer.write(recorder.rows[writer.rows_written : count])
@@ -1303,6 +1326,11 @@ class CoSimulation:
                     )
                 else:
                     writer.discard()  # keep an older FILE rather than replace it by a header
+            except ResultsWriteError as write_exc:
+                log.error("could not save partial results: %s", write_exc)
+                path, rows = writer.salvage()
+                if path is not None:
+                    detail = f"the {rows} complete rows written before were kept in {path}"
             except OSError as write_exc:
                 log.error("could not save partial results: %s", write_exc)
         if isinstance(exc, WmrCosimError):
@@ -1509,10 +1537,10 @@ class CoSimulation:
                 n1 = n + 1
                 if n1 == next_record:
                     state[0] = t0 + n1 * h
-                    if (
-                        count >= n_rows
-                    ):  # never: n_rows counts the record steps; memmove can't check
-                        raise RuntimeError(f"internal error: row {count} of {n_rows} at step {n1}")
+                    if count >= n_rows:  # the recorder grows as rows come (memmove can't check)
+                        rows = recorder.grow()
+                        rows_addr = rows.ctypes.data
+                        n_rows = len(rows)
                     if contiguous:
                         memmove(rows_addr + count * row_bytes, state_addr, rec_bytes)
                     else:

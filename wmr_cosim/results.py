@@ -8,6 +8,7 @@ that reads back to the same float64, so a CSV round trip is exact.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import os
@@ -19,7 +20,10 @@ import numpy as np
 
 from wmr_cosim.errors import ScenarioError, WmrCosimError
 
-__all__ = ["Recorder", "Result", "RowWriter", "partial_path"]
+__all__ = ["Recorder", "Result", "ResultsWriteError", "RowWriter", "partial_path"]
+
+
+_FIRST_ROWS = 4096  # rows a Recorder holds before it first grows
 
 
 def _dtype(names: Sequence[str]) -> np.dtype:
@@ -186,23 +190,45 @@ def partial_path(path: Path) -> Path:
 
 
 class Recorder:
-    """A preallocated structured array that the master fills row by row.
+    """The rows the master records, in a float64 array that grows as the rows come.
 
-    ``rows`` is a 2-D float64 view of the same memory, so the master can write one row with a
-    single ``numpy.take`` and nothing is allocated per step.
+    ``rows`` is a 2-D float64 view of ``data``, so the master writes one row with a single
+    ``numpy.take`` or ``memmove``. The array starts at :data:`_FIRST_ROWS` rows (or fewer) and
+    doubles when full (:meth:`grow`), up to the ``n_rows`` the run can record: memory follows
+    the rows computed, not the length of the run (a preallocated ``stop_time = 20000`` run at
+    1 ms needed 492 MB before its first step).
     """
 
     def __init__(self, names: Sequence[str], n_rows: int):
         self.names = ["time", *names]
-        self.data = np.full(n_rows, np.nan, dtype=_dtype(self.names))
-        self.rows = self.data.view(np.float64).reshape(n_rows, len(self.names))
+        self.max_rows = n_rows
+        self._allocate(min(n_rows, _FIRST_ROWS))
         self.count = 0
 
+    def _allocate(self, capacity: int) -> None:
+        data = np.full(capacity, np.nan, dtype=_dtype(self.names))
+        if getattr(self, "data", None) is not None:
+            data[: self.count] = self.data[: self.count]
+        self.data = data
+        self.rows = data.view(np.float64).reshape(capacity, len(self.names))
+
+    def grow(self) -> np.ndarray:
+        """Double the capacity (at most ``n_rows``); returns the new ``rows``."""
+        capacity = min(self.max_rows, 2 * len(self.data))
+        if capacity <= len(self.data):
+            raise RuntimeError(f"internal error: more than {self.max_rows} rows recorded")
+        self._allocate(capacity)
+        return self.rows
+
     def result(self) -> Result:
-        """The rows recorded so far (a copy when the run stopped early)."""
+        """The rows recorded so far (a copy unless the array is exactly full)."""
         if self.count == len(self.data):
             return Result(self.data)
         return Result(self.data[: self.count].copy())
+
+
+class ResultsWriteError(WmrCosimError):
+    """The results file could not be written (full disk, file size limit, I/O error)."""
 
 
 class RowWriter:
@@ -210,45 +236,94 @@ class RowWriter:
 
     ``FILE`` therefore appears (or is replaced) only when :meth:`close` is called. The master
     closes after a failure as well, so the rows computed before it are kept in ``FILE``, and
-    says so in its error message.
+    says so in its error message. The path is made absolute at once (an FMU may change the
+    working directory), and neither file is ever followed if it is a symbolic link: a stale
+    ``FILE.partial`` is removed and created anew exclusively, and the rename replaces a link
+    at ``FILE`` rather than its target. A failed write (full disk, ``ulimit -f``) raises
+    :class:`ResultsWriteError`; :meth:`salvage` then keeps the complete rows written.
     """
 
     def __init__(self, path: str | Path, names: Sequence[str]):
-        self.path = Path(path)
+        self.path = Path(path).absolute()
         self.partial = partial_path(self.path)
         self.rows_written = 0
+        self.failed = False
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._fh = self.partial.open("w", newline="")
+            if os.path.lexists(self.partial):  # a killed run's rows, or a planted link
+                os.unlink(self.partial)
+            flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
+            self._fh = os.fdopen(os.open(self.partial, flags, 0o644), "w", newline="")
+            self._fh.write(_header(["time", *names]))
         except OSError as exc:
-            raise WmrCosimError(
+            raise ResultsWriteError(
                 f"cannot write results to {self.partial}: {exc.strerror or exc}"
             ) from exc
-        self._fh.write(_header(["time", *names]))
+
+    def _failed(self, exc: OSError) -> ResultsWriteError:
+        self.failed = True
+        return ResultsWriteError(f"cannot write results to {self.partial}: {exc.strerror or exc}")
 
     def write(self, rows: np.ndarray) -> None:
         """Append rows (a 2-D float array, time first)."""
         # in slices: formatting goes through Python floats and strings, about 80 bytes per
         # value, so a whole flush period of a fast run at once would cost tens of MB
-        for start in range(0, len(rows), _WRITE_ROWS):
-            self._fh.write(_format_rows(rows[start : start + _WRITE_ROWS]))
+        try:
+            for start in range(0, len(rows), _WRITE_ROWS):
+                self._fh.write(_format_rows(rows[start : start + _WRITE_ROWS]))
+        except OSError as exc:
+            raise self._failed(exc) from exc
         self.rows_written += len(rows)
 
     def flush(self) -> None:
         """Push written rows to the operating system (they survive a crash of this process)."""
-        self._fh.flush()
+        try:
+            self._fh.flush()
+        except OSError as exc:
+            raise self._failed(exc) from exc
 
     def close(self) -> Path:
         """Close and rename ``FILE.partial`` to ``FILE``; returns ``FILE``."""
         if not self._fh.closed:
-            self._fh.close()
+            try:
+                self._fh.close()
+            except OSError as exc:
+                raise self._failed(exc) from exc
             os.replace(self.partial, self.path)
         return self.path
+
+    def salvage(self) -> tuple[Path | None, int]:
+        """After a failed write: keep the complete rows that reached the file.
+
+        Cuts ``FILE.partial`` after its last complete line and renames it to ``FILE``;
+        returns (``FILE``, data rows), or (None, 0) if not one row reached the disk (an older
+        ``FILE`` is then left as it was).
+        """
+        with contextlib.suppress(OSError):  # the buffer that did not fit is lost
+            self._fh.close()
+        try:
+            size, lines, last_newline = 0, 0, -1
+            with open(self.partial, "rb") as fh:
+                while chunk := fh.read(1 << 20):
+                    lines += chunk.count(b"\n")
+                    at = chunk.rfind(b"\n")
+                    if at >= 0:
+                        last_newline = size + at
+                    size += len(chunk)
+            if lines < 2:  # the header alone, or not even that
+                os.unlink(self.partial)
+                return None, 0
+            os.truncate(self.partial, last_newline + 1)
+            os.replace(self.partial, self.path)
+        except OSError:
+            return None, 0
+        return self.path, lines - 1
 
     def discard(self) -> None:
         """Close and delete ``FILE.partial``, leaving ``FILE`` as it was."""
         if not self._fh.closed:
-            self._fh.close()
+            with contextlib.suppress(OSError):
+                self._fh.close()
         self.partial.unlink(missing_ok=True)
 
     def __enter__(self) -> RowWriter:

@@ -8,12 +8,13 @@ naming the file and the field; nothing is half-loaded.
 from __future__ import annotations
 
 import math
-import tomllib
+import re
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from .errors import ScenarioError
+from .input_files import read_toml
 from .sources import Source, source_from_dict
 
 # FMU names that mean "our component" rather than a path
@@ -51,6 +52,20 @@ _TOP_KEYS = {"scenario", "instances", "connections", "sources", "record", "plots
 _RECORD_KEYS = {"variables": list}
 _PLOT_KINDS = ("trajectory", "cross_track", "steering", "velocity_loop", "speed")
 ALGORITHMS = ("gauss-seidel", "jacobi", "adaptive")
+
+
+_MAX_NAME = 100  # characters of a scenario name kept in file names (folders, plots, SSP)
+
+
+def safe_file_name(text: str, fallback: str) -> str:
+    """``text`` as a plain file name: the results folder and plots are named after it.
+
+    Anything but ASCII letters, digits, ``_ . -`` becomes ``_`` (so ``../../x`` or ``/abs``
+    cannot put results outside ``results/``), leading dots go, and at most 100 characters
+    are kept (a 300-character name made paths longer than the file system allows).
+    """
+    name = re.sub(r"[^A-Za-z0-9_.-]", "_", text).lstrip(".")[:_MAX_NAME]
+    return name or fallback
 
 
 @dataclass
@@ -485,7 +500,7 @@ def parse_scenario(data: dict[str, Any], path: Path | None = None) -> Scenario:
 
     return Scenario(
         path=path,
-        name=values.get("name", path.stem if path else "scenario"),
+        name=safe_file_name(values.get("name", path.stem if path else "scenario"), "scenario"),
         description=values.get("description", ""),
         instances=instances,
         connections=connections,
@@ -504,15 +519,7 @@ def parse_scenario(data: dict[str, Any], path: Path | None = None) -> Scenario:
 def load_scenario(path: str | Path) -> Scenario:
     """Read and check a TOML scenario file."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as err:
-        raise ScenarioError(f"{path}: cannot read scenario file ({err.strerror})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise ScenarioError(f"{path}: TOML syntax error: {err}") from None
-    return parse_scenario(data, path)
+    return parse_scenario(read_toml(path, "scenario file"), path)
 
 
 def load(path: str | Path) -> Scenario:

@@ -252,8 +252,11 @@ class Table(Source):
                 time).
             interpolation: ``"linear"`` or ``"hold"``.
         """
+        from .input_files import check_regular_file
+
         path = Path(path)
         where = f"{path}"
+        check_regular_file(path, "table file")  # a FIFO would block the reader for ever
         try:
             with path.open(newline="") as fh:
                 rows = [row for row in csv.reader(fh) if row and any(c.strip() for c in row)]

@@ -65,7 +65,7 @@ from typing import Any
 from lxml import etree
 
 from .errors import FMULoadError, ScenarioError, WmrCosimError
-from .scenario import Scenario, load_scenario, parse_override, parse_scenario
+from .scenario import Scenario, load_scenario, parse_override, parse_scenario, safe_file_name
 
 __all__ = [
     "SSD_NAME",
@@ -1277,7 +1277,7 @@ class _Loader:
         name = (wmr.get("name") if wmr is not None else None) or root.get("name") or "ssp"
         head: dict[str, Any] = {
             # the name becomes an output folder: keep it a plain file name
-            "name": re.sub(r"[^A-Za-z0-9_.-]", "_", name).lstrip(".") or "ssp",
+            "name": safe_file_name(name, "ssp"),
             "description": (wmr.get("description") if wmr is not None else None)
             or top.element.get("description")
             or "",

@@ -52,7 +52,6 @@ import subprocess
 import sys
 import threading
 import time
-import tomllib
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -89,6 +88,7 @@ DISTRIBUTIONS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "choice": (("values",), ("weights",)),
 }
 STATUSES = ("ok", "error", "timeout", "crashed")
+MAX_RUNS = 1_000_000  # runs one sweep may plan (grid points x samples)
 #: [scenario] fields a sweep may set or vary -> keyword of wmr_cosim.api.configure
 SCENARIO_FIELDS = {
     "start_time": "start_time",
@@ -399,6 +399,26 @@ def _check_relative(kind: str, target: str, relative: bool, file: Path, where: s
         raise ScenarioError("relative = true needs a numeric quantity", file=file, field=where)
 
 
+def _check_draw_range(dist: str, args: Mapping[str, float], file: Path, where: str) -> None:
+    """Refuse a distribution whose draws overflow the float range (NumPy would raise)."""
+    try:
+        if dist == "uniform":
+            span = args["high"] - args["low"]
+        elif dist == "normal":
+            span = abs(args["mean"]) + 40.0 * args["std"]
+        else:  # lognormal: median e^(sigma z), |z| < 40 for any practical draw
+            span = args["median"] * math.exp(40.0 * args["sigma"])
+    except OverflowError:
+        span = math.inf
+    if not math.isfinite(span):
+        raise ScenarioError(
+            f"the {dist} distribution's draws would overflow the float range ({dict(args)}); "
+            "use bounds of a physical size",
+            file=file,
+            field=where,
+        )
+
+
 def _parse_random(raw: dict, base: Scenario, file: Path) -> dict[str, RandomSpec]:
     specs = {}
     for key, spec in raw.items():
@@ -477,6 +497,7 @@ def _parse_random(raw: dict, base: Scenario, file: Path) -> dict[str, RandomSpec
                     file=file,
                     field=where,
                 )
+            _check_draw_range(dist, args, file, where)
         specs[key] = RandomSpec(dist, args, relative)
     return specs
 
@@ -525,15 +546,11 @@ def load_sweep(path: str | Path) -> Sweep:
         path: the sweep file; its ``base`` is relative to the file's folder.
     """
     from .compare import COLUMNS as METRICS  # the metrics of `wmr-cosim compare`
+    from .input_files import read_toml
     from .scenario import load_scenario
 
     file = Path(path)
-    try:
-        data = tomllib.loads(file.read_text(encoding="utf-8"))
-    except OSError as err:
-        raise ScenarioError(f"cannot read the sweep file ({err.strerror})", file=file) from None
-    except tomllib.TOMLDecodeError as err:
-        raise ScenarioError(f"TOML syntax error: {err}", file=file) from None
+    data = read_toml(file, "the sweep file")
     for key in data:
         if key not in _TOP_KEYS:
             raise ScenarioError(
@@ -679,6 +696,13 @@ def load_sweep(path: str | Path) -> Sweep:
         keep_worst=keep_worst,
         plots=plots,
     )
+    if sweep.n_runs > MAX_RUNS:  # every run is planned (values, id) before one starts
+        raise ScenarioError(
+            f"the sweep has {sweep.n_runs} runs, more than the limit of {MAX_RUNS}: each run "
+            "is planned, hashed and listed before any starts; split it into smaller sweeps",
+            file=file,
+            field="sweep.samples" if mode == "random" else "grid",
+        )
     for i in sweep.keep_results:
         if i >= sweep.n_runs:
             raise ScenarioError(
@@ -747,12 +771,16 @@ class _Resolver:
         return self._identity[path]
 
     def _variables(self, path: Path) -> dict[str, Any]:
-        import fmpy
+        from .master import read_checked_model_description
 
         if path not in self._md:
-            md = fmpy.read_model_description(str(path), validate=False)
+            _names, md = read_checked_model_description(path)
             self._md[path] = {v.name: v for v in md.modelVariables}
         return self._md[path]
+
+    def variable(self, path: Path, name: str) -> Any:
+        """An FMU's variable by name (None: it has none of that name)."""
+        return self._variables(path).get(name)
 
     def variables(self, path: Path) -> set[str]:
         """The names of an FMU's variables."""
@@ -849,6 +877,7 @@ def plan_runs(
             _check_combination(sweep, resolver, choices, prepared[combo][0], paths)
         choice_params, notes = prepared[combo]
         values = _applied_values(sweep, resolver, raw, choice_params, paths)
+        _check_value_types(sweep, resolver, values, paths)
         scenario, error = None, None
         try:  # a value the scenario refuses (e.g. a base step off the time grid): this run fails
             scenario = _run_scenario(base, values, choices, choice_params)
@@ -864,6 +893,40 @@ def plan_runs(
         run_id = hashlib.sha256(blob).hexdigest()[:12]
         runs.append(RunSpec(index, run_id, sample, values, scenario, error, paths, notes))
     return runs
+
+
+def _fits(value: Any, fmi_type: str) -> bool:
+    """Whether a sweep value can be set on an FMI variable of this type."""
+    number = isinstance(value, int | float) and not isinstance(value, bool)
+    if fmi_type == "Real":
+        return number
+    if fmi_type in ("Integer", "Enumeration"):
+        return number and float(value).is_integer()
+    if fmi_type == "Boolean":
+        return isinstance(value, bool)
+    return isinstance(value, str)  # String
+
+
+def _check_value_types(
+    sweep: Sweep, resolver: _Resolver, values: Mapping[str, Any], paths: Mapping[str, Path]
+) -> None:
+    """Refuse, when the sweep is planned, a value the FMU's variable cannot take (a string for
+    a Real): otherwise every such run would be recorded as failed and the sweep exit 0."""
+    for key, value in values.items():
+        kind, target = _classify(key, sweep.base, sweep.path, key)
+        if kind != "parameter":
+            continue
+        inst, _, var = target.partition(".")
+        name = sweep.base.instances[inst].ports.get(var, var)
+        variable = resolver.variable(paths[inst], name)
+        if variable is not None and not _fits(value, variable.type):
+            table = "grid" if key in sweep.grid else "random"
+            raise ScenarioError(
+                f"{value!r} cannot be set on {target}, a {variable.type} variable of "
+                f"{paths[inst].name}",
+                file=sweep.path,
+                field=_where(table, key),
+            )
 
 
 def _choice_parameters(
@@ -1413,8 +1476,11 @@ class _DaskBackend:
         self.timeout = timeout
         try:
             self.client = distributed.Client(address, timeout="15s")
-        except (OSError, TimeoutError) as err:
-            raise WmrCosimError(f"cannot reach the Dask scheduler at {address}: {err}") from None
+        except (OSError, TimeoutError, ValueError) as err:  # ValueError: not an address
+            raise WmrCosimError(
+                f"cannot reach the Dask scheduler at {address!r}: {err} (expected an address "
+                "such as tcp://10.0.0.5:8786)"
+            ) from None
         # the FMU files travel with the tasks (once per worker), so workers need no shared disk
         self.fmus: dict[str, str] = {}
         blobs: dict[str, bytes] = {}
