@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 from wmr_cosim import cli
+from wmr_cosim.engine.results import Recorder, Result
 from wmr_cosim.master import CoSimulation, InstanceSpec
-from wmr_cosim.results import Recorder, Result
 from wmr_cosim.sources import Constant
 
 ROOT = Path(__file__).resolve().parent.parent

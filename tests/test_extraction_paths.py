@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from wmr_cosim.extraction_paths import unsafe_characters
+from wmr_cosim.engine.extraction_paths import unsafe_characters
 
 # the characters the issue lists, a non-ASCII letter and a tab
 NASTY = "é%#?;\\\"'\t"

@@ -15,9 +15,9 @@ from pathlib import Path
 
 import pytest
 
+from wmr_cosim.engine.module_clash import ModuleClashError
 from wmr_cosim.errors import FMULoadError
 from wmr_cosim.master import CoSimulation, InstanceSpec
-from wmr_cosim.module_clash import ModuleClashError
 
 SCRIPT = """
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Real
@@ -130,7 +130,7 @@ def test_api_runs_a_clashing_build_in_its_own_process(two_builds, tmp_path, capl
 
 def test_a_sweep_over_both_builds_runs_each_builds_own_code(two_builds, tmp_path):
     from wmr_cosim.results import Result
-    from wmr_cosim.sweep import run_sweep
+    from wmr_cosim.studies.sweep import run_sweep
 
     (tmp_path / "level.toml").write_text(
         "[scenario]\nname = 'level'\nstop_time = 0.02\nbase_step = 0.01\n"

@@ -1,0 +1,309 @@
+"""The ``wmr-cosim`` command: build, run, info, validate.
+
+User errors (bad scenario, bad connection, failing FMU) print one clear message and exit
+with status 2 (1 for a failed build), without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import logging
+import sys
+from pathlib import Path
+from typing import Any
+
+from wmr_cosim.engine import output_folder
+from wmr_cosim.engine.options import ALGORITHMS, FMU_LOGGING
+from wmr_cosim.errors import FMUError, WmrCosimError
+from wmr_cosim.scenario import default_scenario, load
+
+EXIT_USER_ERROR = 2
+
+# modules that define more subcommands through add_subcommand(subparsers)
+FEATURE_COMMANDS = (
+    "wmr_cosim.cli.design",
+    "wmr_cosim.cli.ssp",
+    "wmr_cosim.cli.hostenv",
+    "wmr_cosim.cli.compare",
+    "wmr_cosim.cli.sweep",
+)
+
+
+def _cmd_build(args: argparse.Namespace) -> int:
+    from wmr_cosim import build
+
+    editions = None
+    if args.edition or args.fmi_version:
+        editions = [
+            key
+            for key in build.EDITIONS
+            if key[0] in (args.edition or build.EDITION_NAMES)
+            and key[1] in (args.fmi_version or build.FMI_VERSIONS)
+        ]
+    try:
+        build.build(args.names or None, args.dest, args.force, log=print, editions=editions)
+    except build.BuildError as err:
+        print(f"wmr-cosim build: error: {err}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _print(args: argparse.Namespace, text: str) -> None:
+    if not args.quiet:
+        print(text)
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from wmr_cosim.scenario import parse_override
+
+    scenario = load(args.scenario or default_scenario())  # TOML, or SSP by suffix
+    scenario = scenario.with_overrides(dict(parse_override(s) for s in args.set))
+    # absolute before any FMU runs (one may chdir); locked: one run per folder at a time
+    out_dir = output_folder.prepare(args.out or Path("results") / scenario.name, "--out")
+    with output_folder.FolderLock(out_dir, "wmr-cosim run"):
+        stale = [f"{scenario.name}_{kind}.png" for kind in scenario.plots]
+        moved = output_folder.set_aside_stale(
+            out_dir, ["results.csv", "summary.json", "steps.csv", "steps.png", *stale]
+        )
+        if moved:
+            _print(args, f"  results of an earlier run moved to {moved[0].parent}")
+        return _run_into(args, scenario, out_dir)
+
+
+def _run_into(args: argparse.Namespace, scenario: Any, out_dir: Path) -> int:
+    from wmr_cosim import api
+    from wmr_cosim.robot import report as robot
+
+    csv_path = out_dir / "results.csv"
+
+    try:
+        result = api.simulate(
+            scenario,
+            algorithm=args.algorithm,
+            output_csv=csv_path,
+            progress=not args.quiet,
+            fmu_logging=args.log_level,
+            monolithic=args.monolithic,
+            isolate=args.isolate,
+            timeout=args.timeout,
+        )
+    except FMUError as err:
+        print(f"wmr-cosim: error: {err}", file=sys.stderr)
+        print(f"wmr-cosim: results up to the failure are in {csv_path}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    if args.monolithic:
+        mode = "monolithic reference (scipy DOP853, rtol 1e-10)"
+    else:
+        mode = f"co-simulation ({args.algorithm or scenario.algorithm})"
+    wall = result.wall_time
+    numbers = robot.summary(result, scenario)
+    numbers["wall_time_s"] = wall
+    numbers["real_time_factor"] = (scenario.stop_time - scenario.start_time) / wall
+    plots = [] if args.no_plot else robot.plot(result, scenario, out_dir)
+    adaptive = not args.monolithic and (args.algorithm or scenario.algorithm) == "adaptive"
+    if adaptive and not args.no_plot and (out_dir / "steps.csv").is_file():
+        from wmr_cosim.engine.adaptive import (
+            plot_steps,  # the step log the adaptive run wrote next to the CSV
+        )
+
+        plots.append(plot_steps(out_dir / "steps.csv", out_dir / "steps.png"))
+    (out_dir / "summary.json").write_text(json.dumps(numbers, indent=2) + "\n")
+    _print(
+        args, f"{scenario.name}: {mode}, {scenario.stop_time - scenario.start_time:g} s simulated"
+    )
+    for key, value in numbers.items():
+        _print(args, f"  {key:32s} {value: .6g}")
+    _print(args, f"  results: {csv_path}")
+    for p in plots:
+        _print(args, f"  plot:    {p}")
+    return 0
+
+
+def _cmd_info(args: argparse.Namespace) -> int:
+
+    scenario = load(args.scenario or default_scenario())
+    sim = scenario.cosimulation()
+    with sim:
+        sim.check()
+        order = sim.execution_order()
+    print(f"scenario {scenario.name}: {scenario.description}")
+    print(
+        f"  time {scenario.start_time:g} .. {scenario.stop_time:g} s, base step "
+        f"{scenario.base_step:g} s, algorithm {scenario.algorithm}"
+    )
+    print("  instances:")
+    for inst in scenario.instances.values():
+        step = inst.step_multiple * scenario.base_step
+        print(f"    {inst.name:10s} {inst.fmu:24s} step {step:g} s ({inst.step_multiple} x base)")
+        for key, value in inst.parameters.items():
+            print(f"      {key} = {value!r}")
+    print("  connections:")
+    for src, dst in scenario.connections:
+        print(f"    {src} -> {dst}")
+    for target, source in scenario.sources.items():
+        print(f"    {source!r} -> {target}")
+    print(f"  execution order ({scenario.algorithm}): {' -> '.join(order)}")
+    return 0
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from fmpy.validation import validate_fmu
+
+    from wmr_cosim import build
+    from wmr_cosim.engine.archive import ArchiveError, check_archive
+
+    paths = [Path(p) for p in args.fmus]
+    if not paths:
+        paths = [report.path for report in build.build(log=None)]  # every edition built here
+    failed = 0
+    for path in paths:
+        if not path.is_file():
+            print(f"{path}: no such file", file=sys.stderr)
+            failed += 1
+            continue
+        try:  # the archive checks `run` applies (path traversal, links, zip bombs) come first
+            check_archive(path)
+        except ArchiveError as err:
+            failed += 1
+            print(f"{path}: 1 problem(s)")
+            print(f"  {err.reason}")
+            continue
+        problems = validate_fmu(str(path))
+        if problems:
+            failed += 1
+            print(f"{path}: {len(problems)} problem(s)")
+            for problem in problems:
+                print(f"  {problem}")
+        else:
+            print(f"{path}: no problems found")
+    return 1 if failed else 0
+
+
+def make_parser() -> argparse.ArgumentParser:
+    """The argument parser (exposed for docs and tests)."""
+    parser = argparse.ArgumentParser(
+        prog="wmr-cosim",
+        description="FMI co-simulation of Petrov's tricycle mobile robot (IECON'91)",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("build", help="build the component FMUs into fmus/ (only what changed)")
+    p.add_argument("names", nargs="*", help="components to build (default: all)")
+    p.add_argument("--dest", type=Path, help="output folder (default: fmus/)")
+    p.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    p.add_argument(
+        "--edition",
+        action="append",
+        choices=("python", "native"),
+        help="build only this edition (repeatable; default: all)",
+    )
+    p.add_argument(
+        "--fmi-version",
+        action="append",
+        choices=("2.0", "3.0"),
+        help="build only FMUs of this FMI version (repeatable; default: both)",
+    )
+    p.set_defaults(func=_cmd_build)
+
+    p = sub.add_parser("run", help="run a scenario (default: the paper's Fig. 4)")
+    p.add_argument("scenario", nargs="?", type=Path, help="scenario TOML file or SSP archive")
+    p.add_argument("--out", type=Path, help="output folder (default: results/<scenario name>)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="INSTANCE.VARIABLE=VALUE",
+        help="override a parameter or start value (repeatable)",
+    )
+    p.add_argument("--no-plot", action="store_true", help="do not draw plots")
+    p.add_argument(
+        "--monolithic",
+        action="store_true",
+        help="run the monolithic reference (no FMI, scipy at tight tolerance)",
+    )
+    p.add_argument(
+        "--algorithm",
+        choices=ALGORITHMS,
+        help="override the scenario's (adaptive: [scenario.adaptive], docs/scenarios.md)",
+    )
+    p.add_argument(
+        "--log-level",
+        default="warning",
+        choices=FMU_LOGGING,
+        help="FMU log messages to show (default: warning)",
+    )
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
+    p.add_argument(
+        "--isolate",
+        action="store_true",
+        help="run the co-simulation in a child process: an FMU that crashes or hangs is "
+        "reported and the rows computed before are kept",
+    )
+    p.add_argument(
+        "--timeout",
+        type=float,
+        metavar="S",
+        help="with --isolate (implied): stop the run after S seconds of wall time",
+    )
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("info", help="instances, connections, execution order, step sizes")
+    p.add_argument("scenario", nargs="?", type=Path, help="scenario TOML file or SSP archive")
+    p.set_defaults(func=_cmd_info)
+
+    p = sub.add_parser("validate", help="fmpy validate over the FMUs (default: ours)")
+    p.add_argument("fmus", nargs="*", help="FMU files (default: the project's, built if needed)")
+    p.set_defaults(func=_cmd_validate)
+
+    # the commands of the other CLI modules: add_subcommand(sub) registers them
+    for name in FEATURE_COMMANDS:
+        importlib.import_module(name).add_subcommand(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run one command and return its exit status (for use from Python and tests).
+
+    Args:
+        argv: the arguments after ``wmr-cosim`` (None: ``sys.argv[1:]``).
+    """
+    args = make_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(name)s: %(levelname)s: %(message)s")
+    try:
+        return args.func(args)
+    except WmrCosimError as err:
+        print(f"wmr-cosim: error: {err}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    except OSError as err:  # a file the command reads or writes: name it, no traceback
+        print(f"wmr-cosim: error: {_os_error_text(err)}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    except KeyboardInterrupt:
+        print("wmr-cosim: interrupted", file=sys.stderr)
+        return 130
+
+
+def _os_error_text(err: OSError) -> str:
+    where = f"{err.filename}: " if err.filename is not None else ""
+    if err.filename2 is not None:
+        where = f"{err.filename} -> {err.filename2}: "
+    return f"{where}{err.strerror or err}"
+
+
+def entry() -> None:
+    """The console script: :func:`main`, then end the process without library teardown.
+
+    pythonfmu 0.7's FMU libraries run an unload hook at process exit that can abort an
+    otherwise finished process with heap corruption (after the interpreter has been
+    finalized; seen as "free(): corrupted unsorted chunks" once all results were written).
+    The command's work is complete and flushed here, so the process ends with ``os._exit``
+    and the exit status of the command.
+    """
+    import os
+
+    code = main()
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
