@@ -204,6 +204,9 @@ def end_process(code: int = 0) -> NoReturn:
     import logging
     import os
 
+    from wmr_cosim.scenario.ssp.archive import remove_extracted
+
+    remove_extracted()  # os._exit skips atexit, which would have removed them
     logging.shutdown()
     sys.stdout.flush()
     sys.stderr.flush()

@@ -139,6 +139,8 @@ def _cmd_info(args: argparse.Namespace) -> int:
         print(f"    {inst.name:10s} {inst.fmu:24s} step {step:g} s ({inst.step_multiple} x base)")
         for key, value in inst.parameters.items():
             print(f"      {key} = {value!r}")
+        if inst.unconnected_inputs:  # fed by nothing on purpose (docs/scenarios.md)
+            print(f"      unconnected, at start value: {', '.join(inst.unconnected_inputs)}")
     print("  connections:")
     for src, dst in scenario.connections:
         print(f"    {src} -> {dst}")
@@ -300,10 +302,6 @@ def entry() -> None:
     The command's work is complete and flushed here, so the process ends with ``os._exit``
     and the exit status of the command.
     """
-    import os
+    from wmr_cosim.api import end_process
 
-    code = main()
-    logging.shutdown()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
+    end_process(main())  # cleans up what atexit would have, then os._exit

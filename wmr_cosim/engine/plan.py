@@ -40,15 +40,19 @@ class InstanceSpec:
     ``parameters`` are applied during initialization: parameters and start values alike (any
     variable with causality parameter or input, or a non-constant one whose start value may be
     set). ``step_multiple`` makes its communication step ``step_multiple * base_step``.
+    ``unconnected_inputs`` names the inputs left unfed on purpose: they keep their start
+    values. Any other input that no connection or source feeds is an error.
     """
 
     name: str
     fmu: Path
     step_multiple: int = 1
     parameters: dict[str, float | int | bool | str] = field(default_factory=dict)
+    unconnected_inputs: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         self.fmu = Path(self.fmu)
+        self.unconnected_inputs = tuple(self.unconnected_inputs)
 
 
 @dataclass
@@ -143,6 +147,42 @@ class Plan:
         )
 
 
+def unfed_inputs(plans: Mapping[str, InstancePlan], fed: Mapping[str, str]) -> list[str]:
+    """``"instance.input"`` of every input that no connection or source feeds."""
+    return [
+        f"{ip.name}.{v.name}"
+        for ip in plans.values()
+        for v in ip.md.modelVariables
+        if v.causality == "input" and f"{ip.name}.{v.name}" not in fed
+    ]
+
+
+def _check_every_input_fed(plans: Mapping[str, InstancePlan], fed: Mapping[str, str]) -> None:
+    """An input fed by nothing runs on its start value unnoticed: only when said so."""
+    for ip in plans.values():
+        for name in ip.spec.unconnected_inputs:
+            v = ip.variables.get(name)
+            where = f"instance '{ip.name}': unconnected_inputs lists '{name}'"
+            if v is None or v.causality != "input":
+                what = "no such variable" if v is None else f"its causality is {v.causality}"
+                raise ConnectionSpecError(f"{where}, but {what}; it names inputs")
+            if f"{ip.name}.{name}" in fed:
+                raise ConnectionSpecError(
+                    f"{where}, but {fed[f'{ip.name}.{name}']} feeds it; remove one of the two"
+                )
+    missing = [
+        name
+        for name in unfed_inputs(plans, fed)
+        if name.split(".", 1)[1] not in plans[name.split(".", 1)[0]].spec.unconnected_inputs
+    ]
+    if missing:
+        raise ConnectionSpecError(
+            f"input{'s' if len(missing) > 1 else ''} fed by nothing: {', '.join(missing)}; "
+            "connect each to an output, drive it with a source, or list it in its instance's "
+            "unconnected_inputs to keep its start value (docs/scenarios.md)"
+        )
+
+
 def make_plan(
     instances: Sequence[InstanceSpec],
     connections: Sequence[Connection],
@@ -214,6 +254,8 @@ def make_plan(
             raise ConnectionSpecError(f"{what}: expected a callable t -> float, got {source!r}")
         _mark_fed(fed, target, what)
         pending_feeds.append((dst_ip, dst, None, source))
+
+    _check_every_input_fed(plans, fed)
 
     loop = graph.find_algebraic_loop(edges, {n: ip.feedthrough for n, ip in plans.items()})
     if loop is not None:

@@ -35,6 +35,8 @@ class InstanceConfig:
     # which build of our component (see wmr_cosim.build.fmu_path); only for component names
     edition: str = "python"
     fmi_version: str = "2.0"
+    # inputs (scenario names) left unfed on purpose: they keep their start values
+    unconnected_inputs: list[str] = field(default_factory=list)
 
     @property
     def component(self) -> str | None:
@@ -186,6 +188,7 @@ class Scenario:
                 fmu=paths[i.name],
                 step_multiple=i.step_multiple,
                 parameters={i.ports.get(k, k): v for k, v in i.parameters.items()},
+                unconnected_inputs=tuple(i.ports.get(k, k) for k in i.unconnected_inputs),
             )
             for i in self.instances.values()
         ]

@@ -48,6 +48,7 @@ _INSTANCE_KEYS = {
     "ports": dict,
     "edition": str,
     "fmi_version": str,
+    "unconnected_inputs": list,
 }
 _TOP_KEYS = {"scenario", "instances", "connections", "sources", "record", "plots"}
 _RECORD_KEYS = {"variables": list}
@@ -220,8 +221,15 @@ def parse_scenario(data: dict[str, Any], path: Path | None = None) -> Scenario:
                 f"{where}: 'edition' and 'fmi_version' choose a build of one of our components "
                 f"({', '.join(COMPONENT_NAMES)}); {fmu!r} is a path to an FMU file"
             )
+        unconnected = _check_type(
+            table.get("unconnected_inputs", []), list, f"{where}.unconnected_inputs"
+        )
+        for k, item in enumerate(unconnected):
+            _check_type(item, str, f"{where}.unconnected_inputs[{k}]")
+        if len(set(unconnected)) != len(unconnected):
+            raise ScenarioError(f"{where}.unconnected_inputs: an input is listed twice")
         instances[name] = InstanceConfig(
-            name, fmu, multiple, dict(params), ports, edition, fmi_version
+            name, fmu, multiple, dict(params), ports, edition, fmi_version, list(unconnected)
         )
 
     # a table "instance.input" = "instance.output" (each input fed once by construction), or a

@@ -139,6 +139,12 @@ EXTRACTED_FOLDERS: list[Path] = []
 
 
 @atexit.register
-def _remove_extracted() -> None:
+def remove_extracted() -> None:
+    """Remove the folders the SSP loader extracted FMUs to in this process.
+
+    Registered with :mod:`atexit`; a process that ends with ``os._exit`` (the CLI, to skip
+    pythonfmu's unload hooks) skips ``atexit`` and calls this first
+    (:func:`wmr_cosim.api.end_process`): each ``run`` or ``info`` of an SSP left ~700 kB.
+    """
     while EXTRACTED_FOLDERS:
         shutil.rmtree(EXTRACTED_FOLDERS.pop(), ignore_errors=True)

@@ -326,7 +326,9 @@ def export_ssp(
         component = scenario.instances[spec.name].component
         if component:
             attrib["component"] = component
-        etree.SubElement(wmr, f"{{{WMR_NS}}}Instance", attrib)
+        element = etree.SubElement(wmr, f"{{{WMR_NS}}}Instance", attrib)
+        for name in spec.unconnected_inputs:  # fed by nothing on purpose (FMU names)
+            etree.SubElement(element, f"{{{WMR_NS}}}Unconnected", {"input": name})
     for name in sim.record or []:
         etree.SubElement(wmr, f"{{{WMR_NS}}}Record", {"variable": name})
     for kind in scenario.plots:

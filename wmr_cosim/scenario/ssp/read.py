@@ -640,8 +640,12 @@ class _Loader:
             log.info("%s: base step %g s from the FMUs' default experiments", self.path, base_step)
 
         multiples = {}
+        unconnected: dict[str, list[str]] = {}
         if wmr is not None:
             for inst in wmr.findall(f"{{{WMR_NS}}}Instance", NS):
+                unconnected[inst.get("name")] = [
+                    u.get("input", "") for u in inst.findall(f"{{{WMR_NS}}}Unconnected")
+                ]
                 try:
                     multiples[inst.get("name")] = int(inst.get("stepMultiple", "1"))
                 except ValueError:
@@ -665,6 +669,8 @@ class _Loader:
                 "step_multiple": multiple or 1,
                 "parameters": self._parameters(comp),
             }
+            if unconnected.get(comp.instance):
+                instances[comp.instance]["unconnected_inputs"] = unconnected[comp.instance]
 
         name = (wmr.get("name") if wmr is not None else None) or root.get("name") or "ssp"
         head: dict[str, Any] = {

@@ -21,7 +21,38 @@ class RunStore:
         self.path = path
         self.records, self.bad_lines = self.read(path)
         path.parent.mkdir(parents=True, exist_ok=True)
+        self.torn = self._cut_torn_line(path)
         self._fh = path.open("a", encoding="utf-8")
+
+    @staticmethod
+    def _cut_torn_line(path: Path) -> bool:
+        """Cut a last line without its newline (a crash mid-write) before appending.
+
+        Appending to it would glue the next record onto it and lose both; cut, only the torn
+        line is lost (its run runs again). Returns whether a line was cut.
+        """
+        try:
+            with path.open("rb+") as fh:
+                size = fh.seek(0, os.SEEK_END)
+                if size == 0:
+                    return False
+                fh.seek(size - 1)
+                if fh.read(1) == b"\n":
+                    return False
+                keep, step = 0, 1 << 16
+                position = size
+                while position > 0:  # find the last newline, reading backwards
+                    start = max(0, position - step)
+                    fh.seek(start)
+                    at = fh.read(position - start).rfind(b"\n")
+                    if at >= 0:
+                        keep = start + at + 1
+                        break
+                    position = start
+                fh.truncate(keep)
+                return True
+        except FileNotFoundError:
+            return False
 
     @staticmethod
     def read(path: Path) -> tuple[dict[str, dict[str, Any]], int]:

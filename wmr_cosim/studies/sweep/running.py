@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from wmr_cosim.engine import output_folder
 from wmr_cosim.errors import WmrCosimError
 
 if TYPE_CHECKING:
@@ -116,8 +117,40 @@ def run_sweep(
     if timeout is not None and not timeout > 0:
         raise WmrCosimError(f"--timeout must be a positive number of seconds, got {timeout!r}")
     say = echo or (lambda text: None)
-    out = Path(out_dir) if out_dir is not None else default_out_dir(sweep)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_folder.prepare(
+        Path(out_dir) if out_dir is not None else default_out_dir(sweep), "--out"
+    )
+    # one sweep per folder at a time: two would run every run twice and mix their records
+    with output_folder.FolderLock(out, "wmr-cosim sweep"):
+        return _sweep_into(
+            sweep,
+            out,
+            build,
+            retry_failed,
+            scheduler,
+            workers,
+            timeout,
+            say,
+            fmu_logging,
+            progress,
+            plots,
+        )
+
+
+def _sweep_into(
+    sweep: Sweep,
+    out: Path,
+    build: bool,
+    retry_failed: bool,
+    scheduler: str | None,
+    workers: int | None,
+    timeout: float | None,
+    say: Callable[[str], None],
+    fmu_logging: str,
+    progress: bool,
+    plots: bool | None,
+) -> SweepOutcome:
+    """The body of :func:`run_sweep`, with ``out`` made, absolute and locked."""
     started = time.monotonic()
 
     runs = plan_runs(sweep, build=build)
