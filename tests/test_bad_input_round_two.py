@@ -261,3 +261,86 @@ def test_a_grid_of_strings_for_a_real_parameter_is_refused_when_planned(capsys, 
     )
     code, err = _main(capsys, "sweep", str(sweep), "--dry-run")
     assert code == 2 and "Real" in err and "plant.mass_platform" in err
+
+
+def test_an_input_fed_by_nothing_is_an_error_unless_listed(helper_fmus, tmp_path, capsys):
+    from wmr_cosim.errors import ConnectionSpecError
+
+    fmu = helper_fmus["tst_integrator"]
+    with pytest.raises(ConnectionSpecError, match=r"fed by nothing: integ\.u;.*unconnected_inputs"):
+        CoSimulation([InstanceSpec("integ", fmu)], [], stop_time=0.02, base_step=0.01).check()
+    kept = CoSimulation(
+        [InstanceSpec("integ", fmu, unconnected_inputs=("u",))], [], stop_time=0.02, base_step=0.01
+    ).run()
+    assert list(kept["integ.x"]) == [0.0, 0.0, 0.0]  # u keeps its start value 0
+    with pytest.raises(ConnectionSpecError, match="feeds it"):  # listed and fed: which one?
+        CoSimulation(
+            [InstanceSpec("integ", fmu, unconnected_inputs=("u",))],
+            [],
+            sources={"integ.u": Constant(1.0)},
+            stop_time=0.02,
+            base_step=0.01,
+        ).check()
+    with pytest.raises(ConnectionSpecError, match="its causality is output"):
+        CoSimulation(
+            [InstanceSpec("integ", fmu, unconnected_inputs=("x",))],
+            [],
+            stop_time=0.02,
+            base_step=0.01,
+        ).check()
+    # the scenario field, and `info` lists it
+    path = tmp_path / "unfed.toml"
+    path.write_text(
+        "[scenario]\nname = 'unfed'\nstop_time = 0.02\nbase_step = 0.01\n"
+        f"[instances.integ]\nfmu = '{fmu}'\nunconnected_inputs = ['u']\n"
+    )
+    code, _err = _main(capsys, "info", str(path))
+    assert code == 0
+    path.write_text(path.read_text().replace("unconnected_inputs = ['u']\n", ""))
+    code, err = _main(capsys, "info", str(path))
+    assert code == 2 and "integ.u" in err
+
+
+def test_fig4_with_all_connections_removed_is_refused(capsys, tmp_path):
+    text = FIG4.read_text()
+    start = text.index("[connections]")
+    end = text.index("[plots]")
+    path = tmp_path / "fig4_unwired.toml"
+    path.write_text(text[:start] + text[end:])  # before the fix: ran, exit 0
+    code, err = _main(capsys, "info", str(path))
+    assert code == 2 and "fed by nothing" in err and "plant.u_drive" in err
+
+
+def _zip(path: Path, entries: list[tuple[str, bytes]]) -> Path:
+    import zipfile
+
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+        for name, data in entries:
+            zf.writestr(name, data)
+    return path
+
+
+def test_an_ssp_with_a_second_ssd_or_a_duplicated_fmu_is_refused(tmp_path, capsys):
+    import warnings
+
+    ssd = b"<ssd:SystemStructureDescription/>"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # zipfile warns about the duplicate name
+        two_ssd = _zip(tmp_path / "two.ssp", [("SystemStructure.ssd", ssd)] * 2)
+        two_fmu = _zip(
+            tmp_path / "fmu.ssp",
+            [("SystemStructure.ssd", ssd), ("resources/a.fmu", b"1"), ("resources/a.fmu", b"2")],
+        )
+        dot = _zip(
+            tmp_path / "dot.ssp", [("SystemStructure.ssd", ssd), ("./SystemStructure.ssd", ssd)]
+        )
+    for ssp in (two_ssd, two_fmu, dot):
+        code, err = _main(capsys, "info", str(ssp))
+        assert code == 2 and "appears twice" in err, (ssp, err)
+
+
+def test_an_ssp_whose_ssd_is_a_zip_bomb_is_refused_before_it_is_read(tmp_path, capsys):
+    bomb = _zip(tmp_path / "bomb.ssp", [("SystemStructure.ssd", b" " * (64 * 1024**2))])
+    assert bomb.stat().st_size < 200_000
+    code, err = _main(capsys, "info", str(bomb))
+    assert code == 2 and "zip bomb" in err

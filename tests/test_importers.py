@@ -369,7 +369,11 @@ def test_c_host_runs_the_plant_under_constant_voltages(tmp_path, c_host, host_en
         base,
         stop_time=1.0,
         record_interval=0.01,
-        instances={"plant": InstanceConfig("plant", "TricyclePlant", 1, {"v0": 0.1})},
+        instances={
+            "plant": InstanceConfig(
+                "plant", "TricyclePlant", 1, {"v0": 0.1}, unconnected_inputs=["load_force"]
+            )
+        },
         connections=[],
         sources={"plant.u_drive": Constant(6.0), "plant.u_steer": Constant(0.4)},
         plots=[],

@@ -338,7 +338,7 @@ def test_connection_errors(fmus, connections, sources, pattern):
 
 def test_units_that_agree_through_a_declared_type_connect(fmus):
     sim = CoSimulation(
-        [spec("units", fmus["units"])],
+        [InstanceSpec("units", fmus["units"], unconnected_inputs=("vel",))],
         [conn("units.pos", "units.pos_in")],
         stop_time=1.0,
         base_step=0.1,

@@ -161,7 +161,10 @@ def test_min_max_check_uses_the_declared_type_too(helper_fmus, tmp_path):
 
     def check(k: float) -> None:
         CoSimulation(
-            [InstanceSpec("g", dst, parameters={"k": k})], [], stop_time=0.2, base_step=0.1
+            [InstanceSpec("g", dst, parameters={"k": k}, unconnected_inputs=("u",))],
+            [],
+            stop_time=0.2,
+            base_step=0.1,
         ).check()
 
     check(2.0)
@@ -422,7 +425,10 @@ def test_two_instances_of_the_same_fmu_in_one_run_are_independent(built_fmus):
 
     def run(names: list[str]) -> Result:
         return CoSimulation(
-            [InstanceSpec(n, plant, parameters=cases[n][0]) for n in names],
+            [
+                InstanceSpec(n, plant, parameters=cases[n][0], unconnected_inputs=("load_force",))
+                for n in names
+            ],
             [],
             sources={f"{n}.{k}": s for n in names for k, s in cases[n][1].items()},
             stop_time=0.5,
@@ -455,7 +461,13 @@ def test_temp_folders_are_removed_after_failures_in_every_phase(helper_fmus, tmp
     broken = _broken_binary(helper_fmus["tst_gain"], tmp_path / "broken.fmu")
     failing = {
         # the second FMU cannot be loaded: the first one was extracted and instantiated already
-        "load": ([InstanceSpec("i", integ), InstanceSpec("g", broken)], FMULoadError),
+        "load": (
+            [
+                InstanceSpec("i", integ, unconnected_inputs=("u",)),
+                InstanceSpec("g", broken, unconnected_inputs=("u",)),
+            ],
+            FMULoadError,
+        ),
         "initialization": ([InstanceSpec("f", fail, parameters={"mode": 2})], FMUError),
         "non-finite": ([InstanceSpec("f", fail, parameters={"mode": 4})], None),
     }

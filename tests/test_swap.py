@@ -100,6 +100,7 @@ def test_port_mapping_gives_the_same_run_as_matching_names(swap_fmus, built_fmus
                 "step_multiple": 10,
                 "parameters": GAINS,
                 "ports": MAPPING,
+                "unconnected_inputs": ["yaw_deg"],  # the FMU's spare input, unused here
             }
         )
     )
@@ -117,6 +118,7 @@ def test_mapped_names_apply_to_parameters_sources_and_record(swap_fmus, built_fm
             # a parameter under a scenario name, mapped like a port
             "parameters": {"k_y": 2.0, "cruise": 0.1},
             "ports": {**MAPPING, "cruise": "v_cruise"},
+            "unconnected_inputs": ["yaw_deg"],
         }
     )
     data["scenario"]["stop_time"] = 0.5
@@ -136,6 +138,7 @@ def test_swap_from_a_toml_file_with_a_ports_table(tmp_path, swap_fmus, built_fmu
         "[instances.path]\n"
         'fmu = "controller.fmu"   # relative to this file\n'
         "step_multiple = 10\n"
+        'unconnected_inputs = ["yaw_deg"]\n'
         "[instances.path.parameters]\n"
         "k_y = 2.0\n"
         "[instances.path.ports]\n" + "".join(f'{k} = "{v}"\n' for k, v in MAPPING.items()) + "\n"
@@ -212,6 +215,7 @@ def test_swapped_scenario_exports_to_ssp_with_the_fmu_names(tmp_path, swap_fmus,
             "step_multiple": 10,
             "parameters": GAINS,
             "ports": MAPPING,
+            "unconnected_inputs": ["yaw_deg"],  # the FMU's spare input, unused here
         }
     )
     data["scenario"]["stop_time"] = 1.0

@@ -363,7 +363,7 @@ def test_failed_runs_are_recorded_and_the_others_go_on(tmp_path, fault_fmu):
         [sweep]
         timeout = 2.0
         [grid]
-        "f.fault" = [0, 1, 2, 3, 4, 0.5]
+        "f.fault" = [0, 1, 2, 3, 4]
         """,
     )
     out = tmp_path / "out"
@@ -372,8 +372,8 @@ def test_failed_runs_are_recorded_and_the_others_go_on(tmp_path, fault_fmu):
     assert time.monotonic() - started < 60
     rows = table(out / "sweep.csv")
     status = [r["status"] for r in rows]
-    assert status == ["ok", "crashed", "timeout", "error", "error", "error"]
-    assert outcome.counts == {"ok": 1, "error": 3, "timeout": 1, "crashed": 1}
+    assert status == ["ok", "crashed", "timeout", "error", "error"]
+    assert outcome.counts == {"ok": 1, "error": 2, "timeout": 1, "crashed": 1}
     assert float(rows[0]["t_end"]) == pytest.approx(0.2)
     assert "exited with status 3" in rows[1]["error"]
     assert "timeout of 2 s" in rows[2]["error"] and "do_step" in rows[2]["error"]
@@ -381,18 +381,27 @@ def test_failed_runs_are_recorded_and_the_others_go_on(tmp_path, fault_fmu):
     assert "fmi2DoStep" in rows[3]["error"] and "fault at t=0.05" in rows[3]["error"]
     assert float(rows[3]["t_end"]) == pytest.approx(0.05)  # the rows computed before
     assert "fmi2ExitInitializationMode" in rows[4]["error"]
-    assert "f.fault" in rows[5]["error"] and "integer" in rows[5]["error"]  # refused value
 
     # run again: everything is done, nothing runs
     n_lines = len(records(out))
     again = run_sweep(sweep_file, out, workers=2, progress=False, plots=False)
-    assert again.skipped == 6 and len(records(out)) == n_lines
+    assert again.skipped == 5 and len(records(out)) == n_lines
     # --retry-failed runs the failed ones again, and only them
     retried = run_sweep(
         sweep_file, out, workers=2, progress=False, plots=False, retry_failed=True, timeout=1.0
     )
-    assert retried.skipped == 1 and len(records(out)) == n_lines + 5
+    assert retried.skipped == 1 and len(records(out)) == n_lines + 4
     assert "timeout of 1 s" in retried.records[2]["error"]
+
+
+def test_a_value_the_variable_cannot_take_fails_the_sweep_when_planned(tmp_path, fault_fmu):
+    # issue 18: 0.5 for an Integer used to become one failed run per such value, exit 0
+    base = write_fault_base(tmp_path, fault_fmu)
+    sweep_file = write(
+        tmp_path / "bad.toml", f'base = "{base.name}"\n[grid]\n"f.fault" = [0, 0.5]\n'
+    )
+    with pytest.raises(ScenarioError, match=r"0\.5 cannot be set on f\.fault, an Integer"):
+        run_sweep(sweep_file, tmp_path / "out", workers=1, progress=False, plots=False)
 
 
 def test_a_changed_sweep_runs_only_what_is_new(tmp_path, fault_fmu):

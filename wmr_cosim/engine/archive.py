@@ -24,6 +24,7 @@ checked, so ``wmr-cosim info`` already refuses a bad archive).
 from __future__ import annotations
 
 import os
+import posixpath
 import shutil
 import stat
 import zipfile
@@ -133,11 +134,12 @@ def _check(zf: zipfile.ZipFile, path: Path, limits: ArchiveLimits) -> list[zipfi
         problem = _entry_problem(name) or _file_type_problem(info)
         if problem is None and info.flag_bits & 0x1:
             problem = "is encrypted"
-        if problem is None and name.rstrip("/") in seen:
+        key = posixpath.normpath(name)  # "./a" and "a" are one file: a later copy would win
+        if problem is None and key in seen:
             problem = "appears twice"
         if problem is not None:
             raise UnsafeArchiveError(f"refused: entry {name!r} {problem}", path=path, entry=name)
-        seen.add(name.rstrip("/"))
+        seen.add(key)
         size = info.file_size
         if size > limits.ratio_min_size and size > limits.max_ratio * max(info.compress_size, 1):
             raise UnsafeArchiveError(

@@ -19,12 +19,17 @@ An FMU is native code loaded into the process that calls it. One that crashes (a
   child could not remove them itself.
 
 The co-simulation is sent to the child with :mod:`pickle`: its sources must be picklable (the
-scenario-file sources of :mod:`wmr_cosim.engine.sources` are; a lambda is not).
+scenario-file sources of :mod:`wmr_cosim.engine.sources` are; a lambda is not). What comes
+back is never unpickled: the child runs the FMUs' code, so its outcome is untrusted; it
+reports in JSON (status, exception class name, message, plain fields) with the rows in a CSV
+beside it, and only exception classes of this package or Python's built-ins are rebuilt.
 """
 
 from __future__ import annotations
 
+import builtins
 import faulthandler
+import json
 import logging
 import os
 import pickle
@@ -49,6 +54,8 @@ __all__ = ["IsolatedRunError", "run_here_or_isolated", "run_isolated"]
 
 log = logging.getLogger(__name__)
 
+_ROWS_NAME = "rows.csv"  # the child's result rows, beside its outcome
+_OUTCOME_LIMIT = 16 * 1024**2  # bytes of outcome JSON read (messages, logs, a traceback)
 _STACK_FRAMES = 4  # innermost frames quoted in an IsolatedRunError
 _DUMP_WAIT = 1.0  # s to let the child dump its stack before it is killed
 #: A line of a faulthandler dump that names a Python frame (file, line, function).
@@ -122,7 +129,7 @@ def run_here_or_isolated(
 def _supervise(
     sim: CoSimulation, payload: bytes, root: Path, timeout: float | None, python: str
 ) -> Result:
-    job_file, outcome_file, stack_file = root / "job.pkl", root / "outcome.pkl", root / "stack.txt"
+    job_file, outcome_file, stack_file = root / "job.pkl", root / "outcome.json", root / "stack.txt"
     child_tmp = root / "tmp"  # the child's TMPDIR: its extraction folders die with root
     child_tmp.mkdir()
     job_file.write_bytes(payload)
@@ -155,12 +162,17 @@ def _supervise(
 
     outcome = _read_outcome(outcome_file)
     if outcome is not None and not timed_out:
+        rows = root / _ROWS_NAME
         if outcome["status"] == "ok":
-            return Result(outcome["data"])
+            result = _read_csv(rows)
+            if result is None:
+                raise WmrCosimError(
+                    f"the co-simulation process reported rows it did not write: {rows}"
+                )
+            return result
         exc = _rebuild_exception(outcome)
         if isinstance(exc, WmrCosimError):
-            partial = outcome.get("partial")
-            exc.result = Result(partial) if partial is not None else _read_csv(sim.output_csv)
+            exc.result = _read_csv(rows) if outcome.get("partial") else _read_csv(sim.output_csv)
         raise exc
 
     # The child ended without a word: crashed, exited, or was stopped by us.
@@ -212,9 +224,17 @@ def _stop(proc: subprocess.Popen, stack_file: Path | None = None) -> None:
 
 
 def _read_outcome(path: Path) -> dict[str, Any] | None:
+    """The child's outcome: JSON (with the rows in a CSV beside it), never pickle.
+
+    The child runs the FMUs' code, so what it writes is untrusted: unpickling it would let an
+    FMU run code in this process. JSON and CSV can only be data.
+    """
     try:
         with path.open("rb") as fh:
-            return pickle.load(fh)
+            outcome = json.loads(fh.read(_OUTCOME_LIMIT))
+        if not isinstance(outcome, dict) or outcome.get("status") not in ("ok", "error"):
+            raise ValueError("not an outcome")
+        return outcome
     except FileNotFoundError:
         return None
     except Exception as exc:  # a half-written or unreadable outcome: treat as no outcome
@@ -222,15 +242,35 @@ def _read_outcome(path: Path) -> dict[str, Any] | None:
         return None
 
 
+def _error_classes() -> dict[str, type[BaseException]]:
+    """The exception classes an outcome may name: ours (any WmrCosimError) and built-ins."""
+    found: dict[str, type[BaseException]] = {}
+    pending: list[type[BaseException]] = [WmrCosimError]
+    while pending:
+        cls = pending.pop()
+        found.setdefault(cls.__name__, cls)
+        pending += cls.__subclasses__()
+    for name in dir(builtins):
+        obj = getattr(builtins, name)
+        if isinstance(obj, type) and issubclass(obj, BaseException):
+            found.setdefault(name, obj)
+    return found
+
+
 def _rebuild_exception(outcome: dict[str, Any]) -> BaseException:
-    exc: BaseException | None = None
-    if outcome.get("exception") is not None:
-        try:
-            exc = pickle.loads(outcome["exception"])
-        except Exception:
-            exc = None
-    if exc is None:
-        exc = WmrCosimError(f"{outcome.get('type', 'error')}: {outcome.get('message', '')}")
+    """The child's exception, rebuilt from its class name, message and plain fields."""
+    cls = _error_classes().get(str(outcome.get("type")))
+    message = str(outcome.get("message", ""))
+    exc: BaseException
+    if cls is None:
+        exc = WmrCosimError(f"{outcome.get('type', 'error')}: {message}")
+    else:
+        exc = cls.__new__(cls)
+        BaseException.__init__(exc, message)
+        for key, value in (outcome.get("fields") or {}).items():
+            if isinstance(value, dict) and set(value) == {"path"}:
+                value = Path(value["path"])
+            setattr(exc, key, value)
     if not isinstance(exc, WmrCosimError) and outcome.get("traceback"):
         exc.add_note("in the co-simulation process:\n" + outcome["traceback"].rstrip())
     return exc
@@ -314,9 +354,24 @@ def _read_csv(path: Path | None) -> Result | None:
 
 def _write_outcome(path: Path, outcome: dict[str, Any]) -> None:
     tmp = path.with_name(path.name + ".tmp")
-    with tmp.open("wb") as fh:
-        pickle.dump(outcome, fh)
+    tmp.write_text(json.dumps(outcome, allow_nan=True))
     os.replace(tmp, path)
+
+
+def _plain_fields(exc: BaseException) -> dict[str, Any]:
+    """An exception's attributes that JSON can carry (paths as {"path": ...}); not its rows."""
+    fields: dict[str, Any] = {}
+    for key, value in vars(exc).items():
+        if key == "result" or key.startswith("_"):
+            continue
+        if isinstance(value, Path):
+            value = {"path": str(value)}
+        try:
+            json.dumps(value)
+        except (TypeError, ValueError):
+            continue
+        fields[key] = value
+    return fields
 
 
 def _child_main(argv: list[str]) -> int:
@@ -331,29 +386,28 @@ def _child_main(argv: list[str]) -> int:
         level=job["log_level"], format="%(name)s: %(levelname)s: %(message)s", stream=sys.stderr
     )
     sim = job["sim"]
+    rows = outcome_file.with_name(_ROWS_NAME)
     try:
         with sim:
             result = sim.run()
     except BaseException as exc:  # report everything, KeyboardInterrupt included
-        try:
-            blob: bytes | None = pickle.dumps(exc)
-            pickle.loads(blob)
-        except Exception:
-            blob = None
         partial = getattr(exc, "result", None)
+        if isinstance(partial, Result):
+            partial.to_csv(rows)
         _write_outcome(
             outcome_file,
             {
                 "status": "error",
-                "partial": partial.data if isinstance(partial, Result) else None,
-                "exception": blob,
+                "partial": isinstance(partial, Result),
                 "type": type(exc).__name__,
-                "message": str(exc),
+                "message": str(exc.args[0]) if len(exc.args) == 1 else str(exc),
+                "fields": _plain_fields(exc),
                 "traceback": "".join(traceback.format_exception(exc)),
             },
         )
         return 2 if isinstance(exc, WmrCosimError) else 1
-    _write_outcome(outcome_file, {"status": "ok", "data": result.data})
+    result.to_csv(rows)  # exact: floats as repr
+    _write_outcome(outcome_file, {"status": "ok"})
     return 0
 
 

@@ -669,6 +669,22 @@ class _Loader:
                 "step_multiple": multiple or 1,
                 "parameters": self._parameters(comp),
             }
+            if wmr is None:  # a foreign SSP: its format says unconnected inputs keep their starts
+                targets = {t for _s, t in connections}
+                unconnected[comp.instance] = [
+                    v.name
+                    for v in comp.md.modelVariables
+                    if v.causality == "input" and f"{comp.instance}.{v.name}" not in targets
+                ]
+                if unconnected[comp.instance]:
+                    log.warning(
+                        "%s: component %s: inputs %s are connected to nothing and keep their "
+                        "start values (SSP 1.0; a TOML scenario must list them in "
+                        "unconnected_inputs)",
+                        self.path,
+                        comp.instance,
+                        ", ".join(unconnected[comp.instance]),
+                    )
             if unconnected.get(comp.instance):
                 instances[comp.instance]["unconnected_inputs"] = unconnected[comp.instance]
 

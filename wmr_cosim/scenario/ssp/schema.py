@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import logging
-import zipfile
 from pathlib import Path
 
 from lxml import etree
@@ -111,8 +110,13 @@ def validate_ssd(source: str | Path | bytes) -> list[str]:
     else:
         path = Path(source)
         if path.suffix.lower() == ".ssp":
-            with zipfile.ZipFile(path) as zf:
-                data = zf.read(SSD_NAME)
+            from wmr_cosim.scenario.ssp.archive import Package  # it imports this module
+
+            package = Package(path)  # the archive checks and size limits of the loader
+            try:
+                data = package.read(SSD_NAME)
+            finally:
+                package.close()
         else:
             data = path.read_bytes()
     return schema_errors(parse_xml(data, "SystemStructure.ssd"))

@@ -224,7 +224,8 @@ def _check_value_types(
         if variable is not None and not _fits(value, variable.type):
             table = "grid" if key in sweep.grid else "random"
             raise ScenarioError(
-                f"{value!r} cannot be set on {target}, a {variable.type} variable of "
+                f"{value!r} cannot be set on {target}, "
+                f"{'an' if variable.type[0] in 'AEIOU' else 'a'} {variable.type} variable of "
                 f"{paths[inst].name}",
                 file=sweep.path,
                 field=field_name(table, key),
