@@ -40,6 +40,7 @@ python-control's ``params`` for parameter values):
 | ``monolithic`` | ``--monolithic`` | - | - |
 | ``isolate`` | ``--isolate`` | - | - |
 | ``timeout`` | ``--timeout S`` | - | ``timeout`` |
+| ``memory_limit`` | ``--memory-limit MB`` | - | - |
 
 Swapping an FMU (``swap={"path": "MyController.fmu"}``) replaces the FMU of an instance and
 keeps everything else: its connections, step multiple and the parameter values the scenario

@@ -88,6 +88,7 @@ def _run_into(args: argparse.Namespace, scenario: Any, out_dir: Path) -> int:
             monolithic=args.monolithic,
             isolate=args.isolate,
             timeout=args.timeout,
+            memory_limit=None if args.memory_limit is None else int(args.memory_limit * 2**20),
         )
     except FMUError as err:
         print(f"wmr-cosim: error: {err}", file=sys.stderr)
@@ -248,6 +249,13 @@ def make_parser() -> argparse.ArgumentParser:
         type=float,
         metavar="S",
         help="with --isolate (implied): stop the run after S seconds of wall time",
+    )
+    p.add_argument(
+        "--memory-limit",
+        type=float,
+        metavar="MB",
+        help="with --isolate (implied): the co-simulation process may map at most MB MiB "
+        "(its address space); beyond, its allocations fail and the run stops",
     )
     p.set_defaults(func=_cmd_run)
 

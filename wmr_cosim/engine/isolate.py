@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import builtins
 import faulthandler
+import functools
 import json
 import logging
 import os
@@ -73,7 +74,11 @@ def signal_name(number: int) -> str:
 
 
 def run_isolated(
-    sim: CoSimulation, *, timeout: float | None = None, python: str | None = None
+    sim: CoSimulation,
+    *,
+    timeout: float | None = None,
+    python: str | None = None,
+    memory_limit: int | None = None,
 ) -> Result:
     """Run ``sim`` in a child process and return its :class:`Result`.
 
@@ -85,6 +90,10 @@ def run_isolated(
     timeout raise :class:`IsolatedRunError`. ``python`` is the interpreter of the child
     (default: this one).
     """
+    if memory_limit is not None and not (isinstance(memory_limit, int) and memory_limit > 0):
+        raise WmrCosimError(
+            f"--memory-limit must be a positive number of bytes, got {memory_limit!r}"
+        )
     if timeout is not None and not timeout > 0:
         raise WmrCosimError(f"--timeout must be a positive number of seconds, got {timeout!r}")
     sim.check()
@@ -100,13 +109,17 @@ def run_isolated(
 
     root = Path(tempfile.mkdtemp(prefix="wmr_cosim_isolate_"))
     try:
-        return _supervise(sim, payload, root, timeout, python or sys.executable)
+        return _supervise(sim, payload, root, timeout, python or sys.executable, memory_limit)
     finally:
         shutil.rmtree(root, ignore_errors=True)
 
 
 def run_here_or_isolated(
-    sim: CoSimulation, *, isolate: bool = False, timeout: float | None = None
+    sim: CoSimulation,
+    *,
+    isolate: bool = False,
+    timeout: float | None = None,
+    memory_limit: int | None = None,
 ) -> Result:
     """Run ``sim`` in this process, or in a child process if asked or if it must.
 
@@ -114,8 +127,8 @@ def run_here_or_isolated(
     this process under the same module name (``sim.module_clashes()``,
     :mod:`wmr_cosim.engine.module_clash`); that is said in a warning.
     """
-    if isolate or timeout is not None:
-        return run_isolated(sim, timeout=timeout)
+    if isolate or timeout is not None or memory_limit is not None:
+        return run_isolated(sim, timeout=timeout, memory_limit=memory_limit)
     clashes = sim.module_clashes()
     if clashes:
         log.warning(
@@ -126,8 +139,20 @@ def run_here_or_isolated(
     return sim.run()
 
 
+def _limit_memory(limit: int) -> None:
+    """In the child before it starts: its address space may not grow beyond ``limit`` bytes."""
+    import resource
+
+    resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+
+
 def _supervise(
-    sim: CoSimulation, payload: bytes, root: Path, timeout: float | None, python: str
+    sim: CoSimulation,
+    payload: bytes,
+    root: Path,
+    timeout: float | None,
+    python: str,
+    memory_limit: int | None = None,
 ) -> Result:
     job_file, outcome_file, stack_file = root / "job.pkl", root / "outcome.json", root / "stack.txt"
     child_tmp = root / "tmp"  # the child's TMPDIR: its extraction folders die with root
@@ -143,7 +168,8 @@ def _supervise(
         str(stack_file),
     ]
     started = time.monotonic()
-    proc = subprocess.Popen(cmd, env=env)
+    limit = None if memory_limit is None else functools.partial(_limit_memory, memory_limit)
+    proc = subprocess.Popen(cmd, env=env, preexec_fn=limit)
     timed_out = False
     try:
         try:
@@ -171,6 +197,11 @@ def _supervise(
                 )
             return result
         exc = _rebuild_exception(outcome)
+        if isinstance(exc, WmrCosimError) and memory_limit is not None:
+            exc.append_detail(
+                f"the co-simulation process could map at most {memory_limit / 2**20:g} MiB "
+                "(--memory-limit): an allocation beyond that fails inside it"
+            )
         if isinstance(exc, WmrCosimError):
             exc.result = _read_csv(rows) if outcome.get("partial") else _read_csv(sim.output_csv)
         raise exc

@@ -419,6 +419,7 @@ def simulate(
     isolate: bool = False,
     timeout: float | None = None,
     fmu_dir: str | Path | None = None,
+    memory_limit: int | None = None,
 ) -> SimulationResult:
     """Run a scenario (co-simulation of its FMUs, or the monolithic reference).
 
@@ -453,6 +454,8 @@ def simulate(
         timeout: wall-clock limit of the run [s]; implies ``isolate``.
         fmu_dir: where the component FMUs are built and read (None: ``$WMR_COSIM_FMU_DIR``,
             else ``fmus/`` of the checkout).
+        memory_limit: the most memory the child process may map [bytes] (its address
+            space, ``RLIMIT_AS``); implies ``isolate``. An FMU that needs more fails there.
 
     Returns:
         A :class:`SimulationResult`: the recorded rows and the scenario as run.
@@ -481,7 +484,7 @@ def simulate(
     )
     fmu_dir = Path(fmu_dir) if fmu_dir is not None else None
     started = _time.perf_counter()
-    if monolithic and (isolate or timeout is not None):
+    if monolithic and (isolate or timeout is not None or memory_limit is not None):
         raise ScenarioError(
             "the monolithic reference runs in this process; isolate and timeout apply to "
             "co-simulations only",
@@ -510,7 +513,9 @@ def simulate(
             with sim:
                 from wmr_cosim.engine.isolate import run_here_or_isolated
 
-                raw = run_here_or_isolated(sim, isolate=isolate, timeout=timeout)
+                raw = run_here_or_isolated(
+                    sim, isolate=isolate, timeout=timeout, memory_limit=memory_limit
+                )
         except WmrCosimError as err:
             if err.result is not None and not isinstance(err.result, SimulationResult):
                 err.result = SimulationResult(err.result.data, s)
