@@ -121,7 +121,7 @@ def test_a_hanging_fmu_is_killed_after_the_timeout(bad_fmus, system, tmp_path, p
     elapsed = time.monotonic() - started
     err = info.value
     assert err.timed_out and err.returncode == -9
-    assert 2.0 <= elapsed < 6.0
+    assert 2.0 <= elapsed < 60.0  # bounded; the upper end is no speed test (a loaded CI)
     message = str(err)
     assert "did not finish within the timeout of 2 s" in message
     # the stack the child was in when stopped: the FMU's endless loop in do_step

@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 import signal
 import subprocess
 import sys
@@ -34,7 +35,11 @@ ROBUSTNESS = ROOT / "scenarios" / "sweeps" / "robustness.toml"
 FAULT_FMU_SOURCE = '''
 """Sweep test FMU. fault 0: nothing (y = end time of the last step); 1: os._exit(3) at
 fault_time; 2: hangs in do_step from fault_time; 3: do_step raises at fault_time (fmi2Fatal);
-4: exit_initialization_mode raises. Every step first sleeps step_sleep seconds."""
+4: exit_initialization_mode raises. Every step first sleeps step_sleep seconds.
+With $WMR_TEST_GATE set (a FIFO; GATE.ready another), a run with fault_time >= 2 opens
+GATE.ready for writing at its first step (which blocks until the test reads it: the run is
+under way) and then reads GATE, which blocks until the test opens it: the test decides when,
+whatever the speed of the machine."""
 
 import os
 import time
@@ -66,6 +71,10 @@ class TstSweepFault(Fmi2Slave):
             raise RuntimeError("refusing to initialize")
 
     def do_step(self, current_time, step_size):
+        gate = os.environ.get("WMR_TEST_GATE")
+        if gate and current_time == 0.0 and self.fault_time >= 2:
+            open(gate + ".ready", "w").close()
+            open(gate).read()
         if self.step_sleep > 0.0:
             time.sleep(self.step_sleep)
         if self.fault in (1, 2, 3) and current_time >= self.fault_time - 1e-9:
@@ -420,35 +429,59 @@ def test_a_changed_sweep_runs_only_what_is_new(tmp_path, fault_fmu):
     assert [r["f.fault_time"] for r in table(out / "sweep.csv")] == ["3", "1", "2"]
 
 
+def wait_for_fifo_writer(path: str, proc: subprocess.Popen, limit: float = 300.0) -> None:
+    """Block until a writer opens (and closes) the FIFO ``path``; fail if ``proc`` dies first.
+
+    The open blocks in a helper thread; ``limit`` only turns a bug into a failure instead of a
+    hang (it is not a synchronisation: the FMU decides when it opens the FIFO).
+    """
+    import threading
+
+    opened = threading.Event()
+
+    def read() -> None:
+        with open(path) as fh:
+            fh.read()
+        opened.set()
+
+    threading.Thread(target=read, daemon=True).start()
+    waited = 0.0
+    while not opened.wait(0.5):
+        waited += 0.5
+        assert proc.poll() is None, proc.communicate()[1]
+        assert waited < limit, "the gated run never started"
+
+
 def test_interrupted_sweep_keeps_finished_runs_and_goes_on(tmp_path, fault_fmu):
+    # Deterministic on a loaded machine: run 0 finishes, run 1 blocks on a FIFO this test
+    # never opens, so the signal always lands mid-sweep (it once landed after the end).
     base = write_fault_base(tmp_path, fault_fmu)
     sweep_file = write(
-        tmp_path / "slow.toml",
+        tmp_path / "gated.toml",
         f"""\
         base = "{base}"
-        [parameters]
-        "f.step_sleep" = 0.015    # 20 steps: 0.3 s a run
         [grid]
         "f.fault_time" = [1, 2, 3, 4, 5, 6, 7, 8]
         """,
     )
     out = tmp_path / "out"
+    gate = tmp_path / "gate"
+    os.mkfifo(gate)
+    os.mkfifo(f"{gate}.ready")
     proc = subprocess.Popen(
         [sys.executable, "-m", "wmr_cosim.cli", "sweep", str(sweep_file), "--out", str(out),
          "--workers", "1", "-q", "--no-plot"],
         stderr=subprocess.PIPE,
         text=True,
+        env={**os.environ, "WMR_TEST_GATE": str(gate)},
     )  # fmt: skip
-    runs_file = out / "runs.jsonl"
-    deadline = time.monotonic() + 120
-    while not (runs_file.is_file() and runs_file.stat().st_size) and time.monotonic() < deadline:
-        time.sleep(0.02)
+    wait_for_fifo_writer(f"{gate}.ready", proc)  # run 1 is under way, run 0 recorded
     proc.send_signal(signal.SIGINT)  # as Ctrl-C does
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert "interrupted" in err and "Traceback" not in err
     first = records(out)
-    assert 1 <= len(first) < 8
+    assert len(first) == 1
     assert {r["status"] for r in first} == {"ok"}  # the run cut short is not recorded
     assert len(table(out / "sweep.csv")) == len(first)
 

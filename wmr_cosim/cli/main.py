@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from wmr_cosim.engine import output_folder
+from wmr_cosim.engine import interrupts, output_folder
 from wmr_cosim.engine.options import ALGORITHMS, FMU_LOGGING
 from wmr_cosim.errors import FMUError, WmrCosimError
 from wmr_cosim.scenario import default_scenario, load
@@ -280,6 +280,7 @@ def main(argv: list[str] | None = None) -> int:
         argv: the arguments after ``wmr-cosim`` (None: ``sys.argv[1:]``).
     """
     args = make_parser().parse_args(argv)
+    interrupts.install()  # SIGINT and SIGTERM alike: stop between steps, keep rows, 130/143
     logging.basicConfig(level=logging.INFO, format="%(name)s: %(levelname)s: %(message)s")
     try:
         return args.func(args)
@@ -289,9 +290,9 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as err:  # a file the command reads or writes: name it, no traceback
         print(f"wmr-cosim: error: {_os_error_text(err)}", file=sys.stderr)
         return EXIT_USER_ERROR
-    except KeyboardInterrupt:
-        print("wmr-cosim: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as err:
+        print(f"wmr-cosim: {err or 'interrupted'}", file=sys.stderr)
+        return interrupts.exit_status(err)
 
 
 def _os_error_text(err: OSError) -> str:

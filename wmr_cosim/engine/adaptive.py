@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 from fmpy.fmi2 import fmi2False, fmi2FMUstate
 
+from wmr_cosim.engine import interrupts
 from wmr_cosim.engine.algorithms import (
     Algorithm,
     FixedStep,
@@ -598,6 +599,8 @@ class Adaptive(Algorithm):
                         next_record = min(k + every, n_stop)
                     if chores.active:
                         chores.tick(round(k * q, 12))
+                    if interrupts.PENDING:  # a SIGINT/SIGTERM noted during the step
+                        interrupts.raise_pending()
                 else:
                     log_append((t, h, err, 0, 0, signal))
                     restore(saved, t)

@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 from fmpy.fmi2 import fmi2True
 
+from wmr_cosim.engine import interrupts
 from wmr_cosim.engine.instance import DISCARD, HotCalls, Instance, get_outputs, set_inputs
 from wmr_cosim.engine.options import FIXED_STEP_ALGORITHMS
 from wmr_cosim.engine.plan import Plan
@@ -274,6 +275,7 @@ class FixedStep(Algorithm):
         next_record = min(every, n_steps)
         chores = Housekeeping(ctx, n_steps, "step", "co-simulation")
         busy = chores.active
+        pending = interrupts.PENDING  # a SIGINT/SIGTERM noted during the step (interrupts.py)
         n1 = 0
         try:
             for n in range(n_steps):
@@ -294,6 +296,8 @@ class FixedStep(Algorithm):
                     next_record = n1 + every if n1 + every <= n_steps else n_steps
                 if busy:
                     chores.tick(n1)
+                if pending:
+                    interrupts.raise_pending()
         finally:
             chores.close(n1)  # n1: the last macro step completed
 

@@ -28,6 +28,7 @@ beside it, and only exception classes of this package or Python's built-ins are 
 from __future__ import annotations
 
 import builtins
+import contextlib
 import faulthandler
 import functools
 import json
@@ -45,6 +46,7 @@ import traceback
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from wmr_cosim.engine import interrupts
 from wmr_cosim.engine.results import Result, partial_path
 from wmr_cosim.errors import IsolatedRunError, WmrCosimError
 
@@ -57,6 +59,7 @@ log = logging.getLogger(__name__)
 
 _ROWS_NAME = "rows.csv"  # the child's result rows, beside its outcome
 _OUTCOME_LIMIT = 16 * 1024**2  # bytes of outcome JSON read (messages, logs, a traceback)
+_STOP_WAIT = 5.0  # s an interrupted child gets to save its rows before it is killed
 _STACK_FRAMES = 4  # innermost frames quoted in an IsolatedRunError
 _DUMP_WAIT = 1.0  # s to let the child dump its stack before it is killed
 #: A line of a faulthandler dump that names a Python frame (file, line, function).
@@ -169,7 +172,9 @@ def _supervise(
     ]
     started = time.monotonic()
     limit = None if memory_limit is None else functools.partial(_limit_memory, memory_limit)
-    proc = subprocess.Popen(cmd, env=env, preexec_fn=limit)
+    # its own process group: a timeout ends it with everything it forked, and signals reach
+    # it only through this process (forwarded below), the same way from a terminal or a kill
+    proc = subprocess.Popen(cmd, env=env, preexec_fn=limit, start_new_session=True)
     timed_out = False
     try:
         try:
@@ -177,14 +182,19 @@ def _supervise(
         except subprocess.TimeoutExpired:
             timed_out = True
             _stop(proc, stack_file)
-    except BaseException:  # Ctrl-C (the child got it too and saves its rows) or worse
+    except BaseException as exc:  # SIGINT/SIGTERM (interrupts.py) or worse: stop the child too
+        if proc.poll() is None:
+            with contextlib.suppress(OSError):  # it saves its rows and reports, or hangs
+                proc.send_signal(getattr(exc, "signum", signal.SIGINT))
         try:
-            proc.wait(timeout=2.0)
+            proc.wait(timeout=_STOP_WAIT)
         except subprocess.TimeoutExpired:
             _stop(proc)
+        _kill_group(proc)  # what it forked, if anything is left
         _finish_partial(sim.output_csv)
         raise
     wall = time.monotonic() - started
+    _kill_group(proc)  # anything an FMU forked and left running
 
     outcome = _read_outcome(outcome_file)
     if outcome is not None and not timed_out:
@@ -249,9 +259,14 @@ def _stop(proc: subprocess.Popen, stack_file: Path | None = None) -> None:
                 if now and now == size:
                     break
                 size = now
-    if proc.poll() is None:
-        proc.kill()
+    _kill_group(proc)
     proc.wait()
+
+
+def _kill_group(proc: subprocess.Popen) -> None:
+    """SIGKILL the child's process group (it leads its own session): it and what it forked."""
+    with contextlib.suppress(OSError):  # all gone already
+        os.killpg(proc.pid, signal.SIGKILL)
 
 
 def _read_outcome(path: Path) -> dict[str, Any] | None:
@@ -275,7 +290,7 @@ def _read_outcome(path: Path) -> dict[str, Any] | None:
 
 def _error_classes() -> dict[str, type[BaseException]]:
     """The exception classes an outcome may name: ours (any WmrCosimError) and built-ins."""
-    found: dict[str, type[BaseException]] = {}
+    found: dict[str, type[BaseException]] = {"Interrupted": interrupts.Interrupted}
     pending: list[type[BaseException]] = [WmrCosimError]
     while pending:
         cls = pending.pop()
@@ -408,6 +423,7 @@ def _plain_fields(exc: BaseException) -> dict[str, Any]:
 def _child_main(argv: list[str]) -> int:
     """``python -m wmr_cosim.engine.isolate JOB OUTCOME STACK``: run the pickled co-simulation."""
     job_file, outcome_file, stack_file = (Path(a) for a in argv)
+    interrupts.install()  # SIGINT/SIGTERM from the parent: stop between steps, keep the rows
     stack_fh = stack_file.open("w")
     faulthandler.enable(file=stack_fh, all_threads=True)  # segfault, abort, ...
     if hasattr(signal, "SIGUSR1"):  # the parent's request before it kills us on a timeout

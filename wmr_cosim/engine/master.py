@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 from fmpy.fmi2 import fmi2False
 
-from wmr_cosim.engine import module_clash
+from wmr_cosim.engine import interrupts, module_clash
 from wmr_cosim.engine.algorithms import (
     Algorithm,
     RunContext,
@@ -221,30 +221,31 @@ class CoSimulation:
         slaves: list[Instance] = []
         writer: RowWriter | None = None
         try:
-            if any(is_pythonfmu(ip.md) for ip in plan.instances):
-                check_host_path(tmp.absolute())  # before any FMU is called: it would crash
-            if self.output_csv is not None:
-                writer = RowWriter(self.output_csv, plan.record_names)
-            self._instantiate(plan, tmp, slaves)  # fills slaves as it goes, for cleanup
-            state = self._initialize(plan, slaves, recorder)
-            by_name = {s.name: s for s in slaves}
-            algorithm.run(
-                RunContext(
-                    plan=plan,
-                    instances=[by_name[name] for name in plan.order],
-                    state=state,
-                    state_c=slaves[0].state_c,
-                    recorder=recorder,
-                    writer=writer,
-                    start_time=self.start_time,
-                    base_step=self.base_step,
-                    progress=self.progress,
+            with interrupts.deferred():  # never a KeyboardInterrupt inside an FMU's own code
+                if any(is_pythonfmu(ip.md) for ip in plan.instances):
+                    check_host_path(tmp.absolute())  # before any FMU is called: it would crash
+                if self.output_csv is not None:
+                    writer = RowWriter(self.output_csv, plan.record_names)
+                self._instantiate(plan, tmp, slaves)  # fills slaves as it goes, for cleanup
+                state = self._initialize(plan, slaves, recorder)
+                by_name = {s.name: s for s in slaves}
+                algorithm.run(
+                    RunContext(
+                        plan=plan,
+                        instances=[by_name[name] for name in plan.order],
+                        state=state,
+                        state_c=slaves[0].state_c,
+                        recorder=recorder,
+                        writer=writer,
+                        start_time=self.start_time,
+                        base_step=self.base_step,
+                        progress=self.progress,
+                    )
                 )
-            )
-            t_end = self.start_time + plan.n_steps * self.base_step
-            errors = [e for e in (s.shutdown(t_end) for s in slaves) if e is not None]
-            if errors:
-                raise errors[0]
+                t_end = self.start_time + plan.n_steps * self.base_step
+                errors = [e for e in (s.shutdown(t_end) for s in slaves) if e is not None]
+                if errors:
+                    raise errors[0]
         except BaseException as exc:
             self._abort(slaves, recorder, writer, exc)
             raise

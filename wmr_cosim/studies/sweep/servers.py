@@ -144,6 +144,8 @@ class Server:
                 stdin=subprocess.PIPE,
                 stdout=subprocess.PIPE,
                 stderr=log_fh,
+                # its own process group: a kill (timeout, abort) ends what an FMU forked too
+                start_new_session=True,
             )
         timer = threading.Timer(SERVER_START_TIMEOUT, self.kill)
         timer.daemon = True
@@ -252,11 +254,11 @@ class Server:
         self.kill()
 
     def kill(self) -> None:
-        """Kill the server process (ours, by its handle) if it runs."""
+        """Kill the server's process group (ours: it leads its own session), forks included."""
         proc = self.proc
-        if proc is not None and proc.poll() is None:
-            with contextlib.suppress(OSError):  # it ended meanwhile
-                proc.kill()
+        if proc is not None:
+            with contextlib.suppress(OSError):  # all of it ended meanwhile
+                os.killpg(proc.pid, signal.SIGKILL)
 
     def close(self) -> None:
         """Let the server finish (end of its input), kill it if it does not."""
