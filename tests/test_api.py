@@ -307,6 +307,7 @@ def test_load_dispatches_on_the_suffix(tmp_path, monkeypatch):
 def test_build_fmus():
     paths = wmr_cosim.build_fmus("PathController")
     assert list(paths) == ["PathController"] and paths["PathController"].is_file()
+    assert paths["PathController"].parent.name != "fmi3"  # the FMI 2.0 edition
     with pytest.raises(WmrCosimError, match="unknown component 'Robot'"):
         wmr_cosim.build_fmus(["Robot"])
 

@@ -35,6 +35,7 @@ MODULE_LAYERS = {
     "wmr_cosim.sources": "engine",
     "wmr_cosim.api": "api",
     "wmr_cosim": "package",
+    "wmr_cosim.__main__": "package",  # python -m wmr_cosim
 }
 # the tricycle components may be imported from this layer up: the engine knows no robot
 COMPONENTS_FROM = "build"

@@ -23,7 +23,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
     out = Path(args.output or f"{scenario.name}.ssp")
     if out.suffix.lower() != ".ssp":
         raise WmrCosimError(f"{out}: the output file must end in .ssp")
-    export_ssp(scenario, out, parameter_files=args.ssv)
+    export_ssp(scenario, out, parameter_files=args.ssv, enumerations=args.enumerations)
     print(
         f"{out}: SSP 1.0 with {len(scenario.instances)} components "
         f"({', '.join(f'{i.name}: {Path(i.fmu).name}' for i in scenario.instances.values())}), "
@@ -48,6 +48,14 @@ def add_subcommand(subparsers: Any) -> None:
         "--ssv",
         action="store_true",
         help="parameter values in resources/INSTANCE.ssv files instead of inline",
+    )
+    p.add_argument(
+        "--enumerations",
+        choices=("items", "integers"),
+        default="items",
+        help="Enumeration values as ssv:Enumeration item names with typed connectors "
+        "(default), or as ssv:Integer without Enumeration connectors (for libcosim 0.0.6, "
+        "which aborts on Enumerations)",
     )
     p.add_argument(
         "--set",

@@ -24,11 +24,22 @@ Both are one loop over *groups*: within a group every instance sets its inputs, 
 one steps, then every one reads; Gauss-Seidel has one group per instance, Jacobi one group.
 Sources are sampled at ``t_n`` and held over the step. A row is recorded every
 ``record_interval`` and at the last step; it holds the latest values read.
+
+An FMU's request to end the run (``fmi2Discard`` with ``fmi2Terminated`` true,
+:meth:`~wmr_cosim.engine.instance.Instance.accept_termination`) ends a fixed-step run
+normally at its ``fmi2LastSuccessfulTime`` t_s: the other instances complete the macro step;
+when t_s is a later communication point the run goes on up to it (the instance is not due
+before it) and a complete row is recorded there; when t_s falls inside the step, the run ends
+at the last row recorded (the others have moved on, so no row at t_s would be consistent),
+except that a lone instance gets its last row at t_s, as ``fmpy.simulate_fmu`` records it.
+
+With ``real_time`` the loop is paced against the wall clock (:class:`Housekeeping`).
 """
 
 from __future__ import annotations
 
 import ctypes
+import logging
 import math
 import time as _time
 from collections.abc import Sequence
@@ -39,12 +50,15 @@ import numpy as np
 from fmpy.fmi2 import fmi2True
 
 from wmr_cosim.engine import interrupts
-from wmr_cosim.engine.instance import DISCARD, HotCalls, Instance, get_outputs, set_inputs
+from wmr_cosim.engine.instance import DISCARD, HotCalls, Instance
 from wmr_cosim.engine.options import FIXED_STEP_ALGORITHMS
 from wmr_cosim.engine.plan import Plan
 from wmr_cosim.engine.results import Recorder, RowWriter
 
+log = logging.getLogger(__name__)
+
 PROGRESS_PERIOD = 0.1  # s of wall time between progress-bar updates
+REAL_TIME_SLACK = 0.05  # s of wall time a paced run may lag before it says it fell behind
 FLUSH_PERIOD = 1.0  # s of wall time between CSV flushes (the promise is at most 2 s)
 _MAX_SCHEDULE = 10_000  # longest common period of the step multiples given a per-phase list
 
@@ -68,6 +82,7 @@ class RunContext:
     start_time: float
     base_step: float
     progress: bool
+    real_time: float | None = None  # simulated s per wall-clock s (None: as fast as possible)
     _contiguous: bool = field(init=False, default=False)
 
     def __post_init__(self) -> None:
@@ -98,7 +113,10 @@ class RunContext:
 
 
 class Housekeeping:
-    """The progress bar and the periodic CSV flushes of a run, at most every 0.1 s of wall time.
+    """The progress bar and the periodic CSV flushes of a run, at most every 0.1 s of wall time,
+    and with ``ctx.real_time`` the pacing against the wall clock: before a macro step would run
+    ahead of ``t0 + real_time * wall time`` it sleeps; when it falls behind by more than
+    :data:`REAL_TIME_SLACK` it logs a warning once, and the largest lag when it closes.
 
     Args:
         ctx: the run.
@@ -124,17 +142,23 @@ class Housekeeping:
 
             extra = {"bar_format": bar_format} if bar_format else {}
             self.bar = tqdm(total=total, unit=unit, desc=desc, leave=True, **extra)
-        self.active = self.bar is not None or self.writer is not None
-        self.next_progress = self.next_flush = _time.monotonic()
+        self.pace = ctx.real_time
+        self.t0 = float(ctx.start_time)
+        self.active = self.bar is not None or self.writer is not None or self.pace is not None
+        self.next_progress = self.next_flush = self.wall0 = _time.monotonic()
         self.shown = 0.0
+        self.lag_max, self.lag_time = 0.0, self.t0
 
-    def tick(self, done: float) -> None:
-        """Called after each macro step: update the bar, flush the CSV if it is time.
+    def tick(self, done: float, t: float | None = None) -> None:
+        """Called after each macro step: pace, update the bar, flush the CSV if it is time.
 
         Args:
             done: the progress so far, in the bar's unit.
+            t: the simulated time reached [s] (for the pacing; None: not paced).
         """
         now = _time.monotonic()
+        if self.pace is not None and t is not None:
+            now = self._keep_pace(now, t)
         if now < self.next_progress:
             return
         self.next_progress = now + PROGRESS_PERIOD
@@ -146,6 +170,24 @@ class Housekeeping:
             self.writer.write(self.recorder.rows[self.writer.rows_written : self.recorder.count])
             self.writer.flush()
 
+    def _keep_pace(self, now: float, t: float) -> float:
+        due = self.wall0 + (t - self.t0) / self.pace
+        if now < due:
+            _time.sleep(due - now)
+            return _time.monotonic()
+        lag = now - due
+        if lag > self.lag_max:
+            if self.lag_max <= REAL_TIME_SLACK < lag:
+                log.warning(
+                    "real time: the run fell behind the wall clock by %.3g s at t=%.12g "
+                    "(it cannot keep %g x real time)",
+                    lag,
+                    t,
+                    self.pace,
+                )
+            self.lag_max, self.lag_time = lag, t
+        return now
+
     def close(self, done: float) -> None:
         """Show the final progress and close the bar (the master writes the last rows).
 
@@ -155,6 +197,12 @@ class Housekeeping:
         if self.bar is not None:
             self.bar.update(done - self.shown)
             self.bar.close()
+        if self.pace is not None and self.lag_max > REAL_TIME_SLACK:
+            log.warning(
+                "real time: the largest lag behind the wall clock was %.3g s (at t=%.12g)",
+                self.lag_max,
+                self.lag_time,
+            )
 
 
 class Algorithm:
@@ -189,8 +237,15 @@ def step_groups(
     full: bool,
     h: float = 0.0,
     no_set_prior: int = fmi2True,
+    step: bool = True,
+    inputs: bool = True,
+    ends: bool = False,
 ) -> HotCalls | None:
     """One macro step from ``t``: per group, set every input, step every one, read every one.
+
+    The one place where inputs are set (with the NaN check) and outputs read; the loops of
+    every algorithm come here. Each record is unpacked into locals (cheaper than attribute
+    access, on the path every instance takes every step).
 
     Args:
         groups: the due instances in groups (Gauss-Seidel: one per instance; Jacobi: one).
@@ -199,23 +254,74 @@ def step_groups(
         full: read every output (a row is recorded after this step), not only connected ones.
         h: the step [s] of instances whose ``step_size`` is 0 (a variable step).
         no_set_prior: ``noSetFMUStatePriorToCurrentPoint`` (fmi2False: may be rolled back).
+        step: False: only set the inputs and read the outputs at ``t`` (no ``fmi2DoStep``),
+            as at initialization or to evaluate direct feedthrough again.
+        inputs: False: set no inputs (only step and read).
+        ends: accept an FMU's request to end the run (a discard with ``fmi2Terminated``):
+            the step is completed for the others and that instance is returned at the end.
 
     Returns:
-        The instance whose ``fmi2DoStep`` returned discard (None if none did); other statuses
-        above warning raise through :meth:`Instance.check`.
+        The instance whose ``fmi2DoStep`` returned discard, at once (None if none did); with
+        ``ends``, an instance that asked to end the run (its ``terminated_at`` set), after the
+        step. Other statuses above warning raise through :meth:`Instance.check`.
     """
+    ended = None
     for group in groups:
-        for hot in group:
-            set_inputs(hot, t, state_c)
-        for hot in group:
-            status = hot.do_step(hot.component, t, hot.step_size or h, no_set_prior)
-            if status:
-                if status == DISCARD:
-                    return hot
-                hot.instance.check(status, "fmi2DoStep", t)
-        for hot in group:
-            get_outputs(hot, t, full)
-    return None
+        for (inst, c, sr, ivr, nin, ibuf, copies, sources, gin,
+             _ds, _hh, _gr, _ovr, _nout, _obuf, _cvr, _cn, _gout) in group:  # fmt: skip
+            if not inputs:
+                break
+            if nin:
+                bad = 0.0  # v - v is 0.0 for finite v, NaN for NaN and inf
+                for j, k in copies:
+                    v = state_c[k]
+                    ibuf[j] = v
+                    bad += v - v
+                for j, src in sources:
+                    v = src(t)
+                    ibuf[j] = v
+                    bad += v - v
+                if bad != 0.0:
+                    inst.check_finite(t)
+                status = sr(c, ivr, nin, ibuf)
+                if status:
+                    inst.check(status, "fmi2SetReal", t)
+            if gin:
+                inst.set_generic_inputs(t)
+        if step:
+            for hot in group:
+                status = hot[9](hot[1], t, hot[10] or h, no_set_prior)  # do_step(c, t, h, flag)
+                if status:
+                    if status == DISCARD:
+                        if ends and hot.instance.accept_termination(t):
+                            ended = hot
+                            continue
+                        return hot
+                    hot.instance.check(status, "fmi2DoStep", t)
+        for (inst, c, _sr, _ivr, _nin, _ibuf, _copies, _sources, _gin,
+             _ds, _hh, gr, ovr, nout, obuf, cvr, cn, gout) in group:  # fmt: skip
+            if not full:
+                ovr, nout = cvr, cn
+            if nout:
+                status = gr(c, ovr, nout, obuf)
+                if status:
+                    inst.check(status, "fmi2GetReal", t)
+            if gout:
+                inst.read_generic_outputs(t)
+    return ended
+
+
+def exchange(hot: HotCalls, t: float, state_c: Any, full: bool = True, inputs: bool = True) -> None:
+    """Set one instance's inputs and read its outputs at ``t``, without stepping it.
+
+    Args:
+        hot: the instance's hot calls.
+        t: the time [s] (sources are sampled at it).
+        state_c: the value array (ctypes view).
+        full: read every output, not only the connected ones.
+        inputs: False: only read the outputs.
+    """
+    step_groups(((hot,),), t, state_c, full, step=False, inputs=inputs)
 
 
 class FixedStep(Algorithm):
@@ -273,6 +379,7 @@ class FixedStep(Algorithm):
         state_c = ctx.state_c
         record = ctx.record
         next_record = min(every, n_steps)
+        stop_after = n_steps  # earlier when an FMU asks to end the run
         chores = Housekeeping(ctx, n_steps, "step", "co-simulation")
         busy = chores.active
         pending = interrupts.PENDING  # a SIGINT/SIGTERM noted during the step (interrupts.py)
@@ -287,19 +394,55 @@ class FixedStep(Algorithm):
                     groups = self.groups(
                         [hot for hot, m in zip(hots, multiples, strict=True) if n % m == 0]
                     )
-                bad = step_groups(groups, t, state_c, recording)
+                bad = step_groups(groups, t, state_c, recording, ends=True)
                 if bad is not None:
-                    bad.instance.check(DISCARD, "fmi2DoStep", t)
+                    if bad.instance.terminated_at is None:
+                        bad.instance.check(DISCARD, "fmi2DoStep", t)  # raises FMUError
+                    stop_after = _stop_step(ctx, bad.instance, n, stop_after)
+                    if stop_after == n:  # inside this step: no later common point
+                        _last_row(ctx, bad.instance, hots)
+                        break
+                    if stop_after == n + 1 and not recording:  # the last row: read it all
+                        for hot in hots:
+                            exchange(hot, t, state_c, full=True, inputs=False)
+                        recording = True
+                    next_record = min(next_record, stop_after)
                 n1 = n + 1
                 if recording:
                     record(t0 + n1 * h)
-                    next_record = n1 + every if n1 + every <= n_steps else n_steps
+                    next_record = n1 + every if n1 + every <= stop_after else stop_after
                 if busy:
-                    chores.tick(n1)
+                    chores.tick(n1, t0 + n1 * h)
+                if n1 >= stop_after:
+                    break
                 if pending:
                     interrupts.raise_pending()
         finally:
             chores.close(n1)  # n1: the last macro step completed
+
+
+def _stop_step(ctx: RunContext, instance: Instance, n: int, stop_after: int) -> int:
+    """The macro step after which the run ends, for ``instance``'s request during step ``n``.
+
+    Its time t_s lies in ``[t_n, t_n + m h]``: the last grid point ``<= t_s`` (``n`` when t_s
+    is inside step n), never past an earlier request or the stop.
+    """
+    assert instance.terminated_at is not None
+    steps = (instance.terminated_at - ctx.start_time) / ctx.base_step
+    n_end = round(steps)
+    if abs(steps - n_end) > 1e-9 * max(1.0, abs(steps)):
+        n_end = math.floor(steps)
+    return max(n, min(stop_after, n_end))
+
+
+def _last_row(ctx: RunContext, instance: Instance, hots: Sequence[HotCalls]) -> None:
+    """A request to end inside a step: a last row at t_s for a lone instance (see the module)."""
+    t_s = instance.terminated_at
+    rows, count = ctx.recorder.rows, ctx.recorder.count
+    last = float(rows[count - 1, 0])
+    if len(hots) == 1 and t_s is not None and t_s > last + 1e-9 * max(1.0, abs(last)):
+        exchange(hots[0], t_s, ctx.state_c, full=True, inputs=False)
+        ctx.record(t_s)
 
 
 def algorithm_named(name: str) -> Algorithm:

@@ -3,8 +3,9 @@
 :class:`Instance` is the engine's instance seam for FMI 2.0 co-simulation FMUs: the plan says
 what it reads and what feeds it; the instance loads the FMU, holds preallocated value-reference
 arrays and buffers (its output buffers are views into the master's value array) and checks
-every status. The algorithms drive it through :class:`HotCalls` and :func:`set_inputs` /
-:func:`get_outputs`, which set all Real inputs (and read all Real outputs) in one call each.
+every status. The algorithms drive it through :class:`HotCalls`
+(:func:`wmr_cosim.engine.algorithms.step_groups`), which set all Real inputs (and read all Real
+outputs) in one call each.
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ fmu_log = logging.getLogger("wmr_cosim.fmu")
 
 _STATUS_LABELS = ("ok", "warning", "discard", "error", "fatal", "pending")
 OK, WARNING, DISCARD, ERROR = 0, 1, 2, 3  # fmi2Status values
+FMI2_LAST_SUCCESSFUL_TIME, FMI2_TERMINATED = 2, 3  # fmi2StatusKind values
 # Python logging level for each FMI status (OK messages become INFO or DEBUG, see fmu_logging).
 _STATUS_LEVELS = (
     logging.INFO,
@@ -218,6 +220,7 @@ class Instance:
         self.fn: dict[str, Callable[..., int]] = {}
         self.sink_id = 0
         self.warnings: dict[str, int] = {}  # FMI call -> number of fmi2Warning statuses
+        self.terminated_at: float | None = None  # fmi2LastSuccessfulTime of a request to end
         self.callbacks: fmi2CallbackFunctions | None = None
         # buffers, made by allocate(); the output buffers are views into the value array
         self.state_c: Any = None
@@ -269,6 +272,8 @@ class Instance:
             "fmi2SetBoolean",
             "fmi2GetBoolean",
             "fmi2SetString",
+            "fmi2GetBooleanStatus",
+            "fmi2GetRealStatus",
         ):
             self.fn[name] = raw_function(self.fmu, name)
         self.logging_on = fmu_logging != "off"
@@ -447,6 +452,40 @@ class Instance:
             what += " (the FMU discarded the step; the master does not retry with a smaller one)"
         raise self.error(what, call, t, status=label)
 
+    def accept_termination(self, t: float) -> bool:
+        """After fmi2Discard from ``fmi2DoStep(t, h)``: is it the FMU's request to end the run?
+
+        True when ``fmi2GetBooleanStatus(fmi2Terminated)`` answers OK and true and
+        ``fmi2GetRealStatus(fmi2LastSuccessfulTime)`` a time in ``[t, t + h]`` (FMI 2.0
+        section 4.2.3); that time is then :attr:`terminated_at`. False for any other discard.
+        """
+        if self.terminated_at is not None:
+            return False  # asked once already: another discard is a failure
+        flag = fmi2Boolean(fmi2False)
+        status = self.fn["fmi2GetBooleanStatus"](
+            self.component, FMI2_TERMINATED, ctypes.byref(flag)
+        )
+        if status != OK or not flag.value:
+            return False
+        when = fmi2Real(math.nan)
+        status = self.fn["fmi2GetRealStatus"](
+            self.component, FMI2_LAST_SUCCESSFUL_TIME, ctypes.byref(when)
+        )
+        tol = 1e-9 * max(1.0, abs(t) + self.step_size)
+        if status != OK or not t - tol <= when.value <= t + self.step_size + tol:
+            log.warning(
+                "%s: asked to terminate in fmi2DoStep(%s, %s) but reported the last "
+                "successful time %r; treated as a discarded step",
+                self.name,
+                format_time(t),
+                format_time(self.step_size),
+                when.value,
+            )
+            return False
+        self.terminated_at = float(when.value)
+        log.debug("%s asked to end the simulation at t=%s", self.name, format_time(when.value))
+        return True
+
     def call(self, name: str, t: float, *args: Any) -> None:
         self.check(self.fn[name](self.component, *args), name, t)
 
@@ -557,42 +596,3 @@ class HotCalls(NamedTuple):
     conn_vr: Any
     n_conn: int
     generic_out: bool  # Integer or Boolean outputs too
-
-
-def set_inputs(hot: HotCalls, t: float, state_c: Any) -> None:
-    """Set an instance's inputs from the value array and its sources (sampled at ``t``).
-
-    A NaN or infinite value is never passed on: :class:`NonFiniteValueError` names the input.
-    """
-    if hot.n_in:
-        ibuf = hot.in_buf
-        bad = 0.0  # v - v is 0.0 for finite v, NaN for NaN and inf
-        for j, k in hot.in_copies:
-            v = state_c[k]
-            ibuf[j] = v
-            bad += v - v
-        for j, src in hot.in_sources:
-            v = src(t)
-            ibuf[j] = v
-            bad += v - v
-        if bad != 0.0:
-            hot.instance.check_finite(t)
-        status = hot.set_real(hot.component, hot.in_vr, hot.n_in, ibuf)
-        if status:
-            hot.instance.check(status, "fmi2SetReal", t)
-    if hot.generic_in:
-        hot.instance.set_generic_inputs(t)
-
-
-def get_outputs(hot: HotCalls, t: float, full: bool) -> None:
-    """Read an instance's outputs into the value array: all (``full``) or the connected ones."""
-    if full:
-        vr, n = hot.out_vr, hot.n_out
-    else:
-        vr, n = hot.conn_vr, hot.n_conn
-    if n:
-        status = hot.get_real(hot.component, vr, n, hot.out_buf)
-        if status:
-            hot.instance.check(status, "fmi2GetReal", t)
-    if hot.generic_out:
-        hot.instance.read_generic_outputs(t)

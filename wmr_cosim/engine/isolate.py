@@ -43,6 +43,7 @@ import sys
 import tempfile
 import time
 import traceback
+from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -200,12 +201,17 @@ def _supervise(
     if outcome is not None and not timed_out:
         rows = root / _ROWS_NAME
         if outcome["status"] == "ok":
-            result = _read_csv(rows)
-            if result is None:
-                raise WmrCosimError(
-                    f"the co-simulation process reported rows it did not write: {rows}"
-                )
-            return result
+            rows_read = _read_csv(rows)
+            if rows_read is None:
+                raise WmrCosimError(f"the co-simulation process wrote no rows to {rows}")
+            ended = outcome.get("termination")  # an FMU's request to end, if any
+            if isinstance(ended, dict):
+                from wmr_cosim.engine.master import Termination
+
+                ended = Termination(**ended)
+            sim.termination = ended
+            columns = outcome.get("columns", {})
+            return Result(rows_read.data, termination=sim.termination, **columns)
         exc = _rebuild_exception(outcome)
         if isinstance(exc, WmrCosimError) and memory_limit is not None:
             exc.append_detail(
@@ -454,7 +460,14 @@ def _child_main(argv: list[str]) -> int:
         )
         return 2 if isinstance(exc, WmrCosimError) else 1
     result.to_csv(rows)  # exact: floats as repr
-    _write_outcome(outcome_file, {"status": "ok"})
+    _write_outcome(
+        outcome_file,
+        {
+            "status": "ok",
+            "termination": None if sim.termination is None else asdict(sim.termination),
+            "columns": {"units": result.units, "integer_names": sorted(result.integer_names)},
+        },
+    )
     return 0
 
 

@@ -18,10 +18,16 @@ from typing import Any
 import numpy as np
 
 from wmr_cosim import build
-from wmr_cosim.engine.plan import grid_count
+from wmr_cosim.engine.plan import check_time_grid
 from wmr_cosim.engine.results import Result
 from wmr_cosim.engine.sources import Constant, Source, Table, source_from_dict
-from wmr_cosim.errors import ConnectionSpecError, FMULoadError, ScenarioError, WmrCosimError
+from wmr_cosim.errors import (
+    ConnectionSpecError,
+    FMULoadError,
+    ScenarioError,
+    SetupError,
+    WmrCosimError,
+)
 from wmr_cosim.scenario import ALGORITHMS, COMPONENT_NAMES, InstanceConfig, Scenario, load
 
 __all__ = ["SimulationResult", "as_scenario", "build_fmus", "configure", "simulate"]
@@ -44,6 +50,10 @@ class SimulationResult(Result):
         scenario: the scenario as run (overrides, inputs and swaps applied), or None.
         monolithic: True if the rows come from the monolithic reference, not from FMUs.
         wall_time: wall-clock duration of the run [s] (None if unknown).
+        units: column -> unit, from the FMUs' model descriptions (written next to a CSV).
+        integer_names: the Integer, Boolean and Enumeration columns (written as integers).
+        termination: when an FMU asked to end the run early, who and when
+            (:class:`~wmr_cosim.engine.master.Termination`); None otherwise.
     """
 
     def __init__(
@@ -53,8 +63,11 @@ class SimulationResult(Result):
         *,
         monolithic: bool = False,
         wall_time: float | None = None,
+        units: dict[str, str | None] | None = None,
+        integer_names: Sequence[str] = (),
+        termination: Any = None,
     ):
-        super().__init__(data)
+        super().__init__(data, units=units, integer_names=integer_names, termination=termination)
         self.scenario = scenario
         self.monolithic = monolithic
         self.wall_time = wall_time
@@ -164,23 +177,19 @@ def _check_time(value: Any, keyword: str, *, positive: bool = False) -> float:
     return float(value)
 
 
+# the engine's argument names -> the keywords of configure() and simulate()
+_KEYWORDS = {"base_step": "step_size", "record_interval": "output_interval"}
+
+
 def _check_time_grid(s: Scenario) -> None:
-    """The checks the master makes on the time grid, made before anything is built."""
-    if s.stop_time <= s.start_time:
-        raise ScenarioError(
-            f"must be after start_time {s.start_time!r}, got {s.stop_time!r}", field="stop_time"
-        )
-    if grid_count(s.stop_time - s.start_time, s.base_step) is None:
-        raise ScenarioError(
-            f"stop_time - start_time = {s.stop_time - s.start_time!r} is not an integer "
-            f"multiple of the step size {s.base_step!r}",
-            field="stop_time",
-        )
-    if s.record_interval is not None and grid_count(s.record_interval, s.base_step) is None:
-        raise ScenarioError(
-            f"{s.record_interval!r} is not an integer multiple of the step size {s.base_step!r}",
-            field="output_interval",
-        )
+    """The master's checks of the time grid, made before anything is built (keywords named)."""
+    try:
+        check_time_grid(s.start_time, s.stop_time, s.base_step, s.record_interval)
+    except SetupError as err:
+        message = str(err).partition(": ")[2] if err.field else str(err)
+        for name, keyword in _KEYWORDS.items():
+            message = message.replace(name, keyword)
+        raise ScenarioError(message, field=_KEYWORDS.get(err.field or "", err.field)) from None
 
 
 def _swap(inst: InstanceConfig, fmu: Any, where: str) -> None:
@@ -419,6 +428,7 @@ def simulate(
     isolate: bool = False,
     timeout: float | None = None,
     fmu_dir: str | Path | None = None,
+    real_time: float | None = None,
     memory_limit: int | None = None,
 ) -> SimulationResult:
     """Run a scenario (co-simulation of its FMUs, or the monolithic reference).
@@ -454,11 +464,15 @@ def simulate(
         timeout: wall-clock limit of the run [s]; implies ``isolate``.
         fmu_dir: where the component FMUs are built and read (None: ``$WMR_COSIM_FMU_DIR``,
             else ``fmus/`` of the checkout).
+        real_time: pace the co-simulation against the wall clock at this many simulated
+            seconds per wall-clock second (1.0: real time; None: as fast as possible); a
+            warning says when it falls behind. Fixed-step algorithms only.
         memory_limit: the most memory the child process may map [bytes] (its address
             space, ``RLIMIT_AS``); implies ``isolate``. An FMU that needs more fails there.
 
     Returns:
-        A :class:`SimulationResult`: the recorded rows and the scenario as run.
+        A :class:`SimulationResult`: the recorded rows and the scenario as run; its
+        ``termination`` says when an FMU asked to end the run early.
 
     Raises:
         ScenarioError: a bad scenario, keyword, parameter name or value.
@@ -508,6 +522,7 @@ def simulate(
             output_csv=Path(output_csv) if output_csv is not None else None,
             progress=progress,
             fmu_logging=fmu_logging,
+            real_time=real_time,
         )
         try:
             with sim:
@@ -518,8 +533,19 @@ def simulate(
                 )
         except WmrCosimError as err:
             if err.result is not None and not isinstance(err.result, SimulationResult):
-                err.result = SimulationResult(err.result.data, s)
+                err.result = SimulationResult(
+                    err.result.data,
+                    s,
+                    units=err.result.units,
+                    integer_names=tuple(err.result.integer_names),
+                )
             raise
     return SimulationResult(
-        raw.data, s, monolithic=monolithic, wall_time=_time.perf_counter() - started
+        raw.data,
+        s,
+        monolithic=monolithic,
+        wall_time=_time.perf_counter() - started,
+        units=raw.units,
+        integer_names=tuple(raw.integer_names),
+        termination=raw.termination,
     )
