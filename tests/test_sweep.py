@@ -35,7 +35,8 @@ ROBUSTNESS = ROOT / "scenarios" / "sweeps" / "robustness.toml"
 FAULT_FMU_SOURCE = '''
 """Sweep test FMU. fault 0: nothing (y = end time of the last step); 1: os._exit(3) at
 fault_time; 2: hangs in do_step from fault_time; 3: do_step raises at fault_time (fmi2Fatal);
-4: exit_initialization_mode raises. Every step first sleeps step_sleep seconds.
+4: exit_initialization_mode raises; 5: at fault_time forks a child that lives on (its pid
+written to the file $WMR_TEST_FORKED) and hangs. Every step first sleeps step_sleep seconds.
 With $WMR_TEST_GATE set (a FIFO; GATE.ready another), a run with fault_time >= 2 opens
 GATE.ready for writing at its first step (which blocks until the test reads it: the run is
 under way) and then reads GATE, which blocks until the test opens it: the test decides when,
@@ -77,6 +78,15 @@ class TstSweepFault(Fmi2Slave):
             open(gate).read()
         if self.step_sleep > 0.0:
             time.sleep(self.step_sleep)
+        if self.fault == 5 and current_time >= self.fault_time - 1e-9:
+            pid = os.fork()
+            if pid == 0:  # the grandchild: holds the server's pipes until it is killed
+                while True:
+                    time.sleep(3600)
+            with open(os.environ["WMR_TEST_FORKED"], "w") as fh:
+                fh.write(str(pid))
+            while True:
+                pass
         if self.fault in (1, 2, 3) and current_time >= self.fault_time - 1e-9:
             if self.fault == 1:
                 os._exit(3)
@@ -411,6 +421,39 @@ def test_a_value_the_variable_cannot_take_fails_the_sweep_when_planned(tmp_path,
     )
     with pytest.raises(ScenarioError, match=r"0\.5 cannot be set on f\.fault, an Integer"):
         run_sweep(sweep_file, tmp_path / "out", workers=1, progress=False, plots=False)
+
+
+def test_a_timeout_ends_what_a_forking_fmu_started(tmp_path, fault_fmu):
+    # before: the run took the grandchild's lifetime (unbounded: this one never exits)
+    base = write_fault_base(tmp_path, fault_fmu)
+    sweep_file = write(
+        tmp_path / "fork.toml",
+        f'base = "{base.name}"\n[sweep]\ntimeout = 2.0\n[grid]\n"f.fault" = [5]\n',
+    )
+    forked = tmp_path / "forked.pid"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "wmr_cosim.cli", "sweep", str(sweep_file), "--out",
+         str(tmp_path / "out"), "--workers", "1", "-q", "--no-plot"],
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "WMR_TEST_FORKED": str(forked)},
+    )  # fmt: skip
+    try:
+        _, err = proc.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        _, err = proc.communicate()
+    grandchild = int(forked.read_text())
+    try:
+        state = Path(f"/proc/{grandchild}/stat").read_text().split(")")[-1].split()[0]
+    except FileNotFoundError:
+        state = "gone"
+    ours = state != "gone" and b"sweep.servers" in Path(f"/proc/{grandchild}/cmdline").read_bytes()
+    if state not in ("gone", "Z") and ours:  # the test failed: do not leave it running
+        os.kill(grandchild, signal.SIGKILL)
+    assert proc.returncode == 0, err
+    assert [r["status"] for r in table(tmp_path / "out" / "sweep.csv")] == ["timeout"]
+    assert state in ("gone", "Z")  # killed with its process group (a zombie until reaped)
 
 
 def test_a_changed_sweep_runs_only_what_is_new(tmp_path, fault_fmu):

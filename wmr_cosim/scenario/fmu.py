@@ -83,7 +83,14 @@ def fmu_scenario(path: str | Path) -> Scenario:
         path=path.resolve(),
         name=path.stem,
         description=md.description or f"{md.modelName} ({path.name}) alone",
-        instances={name: InstanceConfig(name=name, fmu=str(path.resolve()))},
+        # run alone, as fmpy simulate does: every input keeps its start value, on purpose
+        instances={
+            name: InstanceConfig(
+                name=name,
+                fmu=str(path.resolve()),
+                unconnected_inputs=[v.name for v in md.modelVariables if v.causality == "input"],
+            )
+        },
         connections=[],
         sources={},
         start_time=start,

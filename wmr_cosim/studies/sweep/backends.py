@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import threading
@@ -79,26 +80,61 @@ _FMU_CACHE: dict[str, Path] = {}
 _FMU_CACHE_LOCK = threading.Lock()
 
 
+def private_cache_root() -> Path:
+    """The workers' FMU cache: ``$TMPDIR/wmr_cosim_sweep_<uid>``, a folder only its user can
+    enter (made 0700; refused if it is a link or belongs to someone else: a predictable path
+    in a shared temporary folder that another user made first)."""
+    import stat
+    import tempfile
+
+    user = os.getuid() if hasattr(os, "getuid") else 0
+    root = Path(tempfile.gettempdir()) / f"wmr_cosim_sweep_{user}"
+    with contextlib.suppress(FileExistsError):
+        root.mkdir(mode=0o700)
+    info = os.lstat(root)
+    if not stat.S_ISDIR(info.st_mode) or (hasattr(os, "getuid") and info.st_uid != user):
+        raise WmrCosimError(
+            f"{root}: the sweep workers' FMU cache is not a folder of this user (uid {user}); "
+            "remove it or set TMPDIR to a private folder"
+        )
+    if info.st_mode & 0o077:
+        os.chmod(root, 0o700)
+    return root
+
+
+def cached_fmu(root: Path, digest: str, name: str, blob: bytes) -> Path:
+    """The FMU ``blob`` (SHA-256 ``digest``) as a file in the cache, checked before use.
+
+    A file already there is used only if its content has that digest; otherwise (changed,
+    truncated, planted) it is written anew.
+    """
+    path = root / "fmus" / digest[:16] / name
+    try:
+        if hashlib.sha256(path.read_bytes()).hexdigest() == digest:
+            return path
+    except OSError:
+        pass  # not there (or unreadable): write it
+    if hashlib.sha256(blob).hexdigest() != digest:
+        raise WmrCosimError(f"FMU {name}: the bytes sent do not have the digest {digest}")
+    path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
+    tmp = path.with_name(f"{name}.{os.getpid()}.{threading.get_ident()}.tmp")
+    with open(tmp, "xb") as fh:
+        fh.write(blob)
+    os.replace(tmp, path)
+    return path
+
+
 def _dask_run(
     task: dict[str, Any], fmus: dict[str, str], blobs: dict[str, bytes], timeout: float | None
 ) -> dict[str, Any]:
     """The function a Dask worker runs for one run: FMU files from ``blobs`` (``task["fmus"]``
     maps instances to digests), then the run in this thread's run server."""
-    import tempfile
-
-    user = os.getuid() if hasattr(os, "getuid") else 0
-    root = Path(tempfile.gettempdir()) / f"wmr_cosim_sweep_{user}"
+    root = private_cache_root()
     with _FMU_CACHE_LOCK:  # the FMU files reach each worker machine once, with the first task
         for digest, name in fmus.items():
             path = _FMU_CACHE.get(digest)
             if path is None or not path.is_file():
-                path = root / "fmus" / digest[:16] / name
-                if not path.is_file():
-                    path.parent.mkdir(parents=True, exist_ok=True)
-                    tmp = path.with_name(f"{name}.{os.getpid()}.tmp")
-                    tmp.write_bytes(blobs[digest])
-                    os.replace(tmp, path)
-                _FMU_CACHE[digest] = path
+                _FMU_CACHE[digest] = cached_fmu(root, digest, name, blobs[digest])
     task = {**task, "fmus": {n: str(_FMU_CACHE[d]) for n, d in task["fmus"].items()}}
     server = getattr(_DASK_LOCAL, "server", None)
     if server is None:
