@@ -152,3 +152,21 @@ def test_a_torn_last_line_of_runs_jsonl_loses_only_that_line(tmp_path):
     store.close()
     records, bad = RunStore.read(path)
     assert set(records) == {"aaaaaaaaaaaa", "cccccccccccc"} and bad == 0
+
+
+def test_an_fmu_that_changes_directory_does_not_move_the_results(tmp_path, helper_fmus):
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    work = tmp_path / "work"
+    work.mkdir()
+    scenario = tmp_path / "chdir.toml"
+    scenario.write_text(
+        "[scenario]\nname = 'chdir'\nstop_time = 0.05\nbase_step = 0.01\n"
+        f"[instances.c]\nfmu = '{helper_fmus['tst_chdir']}'\n"
+        f"[instances.c.parameters]\nelsewhere = '{elsewhere}'\n"
+    )
+    done = _cli("run", str(scenario), "--out", "rel_out", "-q", cwd=work)  # plots too
+    assert done.returncode == 0, done.stderr
+    assert Result.from_csv(work / "rel_out" / "results.csv")["c.y"][-1] == pytest.approx(0.05)
+    assert (work / "rel_out" / "summary.json").is_file()
+    assert list(elsewhere.iterdir()) == []
