@@ -111,7 +111,7 @@ def test_an_fmu_that_is_not_a_zip_is_a_clear_error_everywhere(capsys, tmp_path):
     bad.write_text("not a zip\n")
     code = cli.main(["validate", str(bad)])
     out = capsys.readouterr()
-    assert code == 1 and "not a ZIP archive" in out.out and "Traceback" not in out.err
+    assert code == 2 and "not a ZIP archive" in out.out and "Traceback" not in out.err
     code, err = _main(
         capsys, "compare", str(FIG4), "--swap", f"v2:path={bad}", "-q", "--out", str(tmp_path)
     )

@@ -128,8 +128,10 @@ def test_message_after_a_failure_says_what_is_true(helper_fmus, tmp_path):
     (out / "results.csv").write_text("time,old\n0.0,1.0\n")
     proc = wmr("run", str(toml), "--out", str(out), "--no-plot")
     assert proc.returncode == 2
-    assert "is from an earlier run and was left as it was" in proc.stderr
-    assert (out / "results.csv").read_text() == "time,old\n0.0,1.0\n"
+    # issue 18: the earlier run's file is set aside, never left to look like this run's
+    assert f"the earlier run's results are in {out / 'previous' / 'results.csv'}" in proc.stderr
+    assert not (out / "results.csv").exists()
+    assert (out / "previous" / "results.csv").read_text() == "time,old\n0.0,1.0\n"
     toml = _failing_scenario(tmp_path, helper_fmus["tst_fail"], mode=0)  # fails at t = 0.5
     proc = wmr("run", str(toml), "--out", str(out), "--no-plot")
     assert proc.returncode == 2

@@ -67,7 +67,13 @@ def test_a_c_host_with_an_unfit_python_gets_one_clear_line(
         path=None,
         name="plant_alone",
         description="",
-        instances={"plant": InstanceConfig("plant", "TricyclePlant")},
+        instances={
+            "plant": InstanceConfig(
+                "plant",
+                "TricyclePlant",
+                unconnected_inputs=["u_drive", "u_steer", "load_force"],  # alone, at rest
+            )
+        },
         connections=[],
         sources={},
         stop_time=0.01,

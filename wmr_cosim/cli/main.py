@@ -76,14 +76,15 @@ def _output_names(args: argparse.Namespace, scenario: Any) -> list[str] | None:
     return names
 
 
-def _failure_note(csv_path: Path, err: FMUError, written_before: int | None) -> str:
+def _failure_note(csv_path: Path, err: FMUError, set_aside: list[Path]) -> str:
     """What is true about the results file after a failed run (the error may say it already)."""
     if str(csv_path) in str(err):
         return ""  # the master's message says how many rows were saved where
     if not csv_path.is_file():
+        earlier = [p for p in set_aside if p.name == csv_path.name]
+        if earlier:  # set aside when the run started: never taken for this run's
+            return f"no rows were computed; the earlier run's results are in {earlier[0]}"
         return f"no rows were computed; {csv_path} was not written"
-    if written_before is not None and csv_path.stat().st_mtime_ns == written_before:
-        return f"no rows were computed; {csv_path} is from an earlier run and was left as it was"
     return f"results up to the failure are in {csv_path}"
 
 
@@ -95,21 +96,30 @@ def _cmd_run(args: argparse.Namespace) -> int:
     # absolute before any FMU runs (one may chdir); locked: one run per folder at a time
     out_dir = output_folder.prepare(args.out or Path("results") / scenario.name, "--out")
     with output_folder.FolderLock(out_dir, "wmr-cosim run"):
+        # an earlier run's files must never look like this run's (a run killed midway)
         stale = [f"{scenario.name}_{kind}.png" for kind in scenario.plots]
-        moved = output_folder.set_aside_stale(
-            out_dir, ["results.csv", "summary.json", "steps.csv", "steps.png", *stale]
-        )
+        moved = output_folder.set_aside_stale(out_dir, [*_RUN_FILES, *stale])
         if moved:
             _print(args, f"  results of an earlier run moved to {moved[0].parent}")
-        return _run_into(args, scenario, out_dir)
+        return _run_into(args, scenario, out_dir, moved)
 
 
-def _run_into(args: argparse.Namespace, scenario: Any, out_dir: Path) -> int:
+# what `run` writes into its folder (set aside when a new run starts)
+_RUN_FILES = (
+    "results.csv",
+    "results.units.json",
+    "summary.json",
+    "timing.json",
+    "steps.csv",
+    "steps.png",
+)
+
+
+def _run_into(args: argparse.Namespace, scenario: Any, out_dir: Path, moved: list[Path]) -> int:
     from wmr_cosim import api
     from wmr_cosim.robot import report as robot
 
     csv_path = out_dir / "results.csv"
-    before = csv_path.stat().st_mtime_ns if csv_path.is_file() else None  # set aside: None
     if args.monolithic and args.real_time is not None:
         print("wmr-cosim run: error: --real-time paces co-simulations only", file=sys.stderr)
         return EXIT_USER_ERROR
@@ -134,7 +144,7 @@ def _run_into(args: argparse.Namespace, scenario: Any, out_dir: Path) -> int:
         )
     except FMUError as err:
         print(f"wmr-cosim: error: {err}", file=sys.stderr)
-        note = _failure_note(csv_path, err, before)
+        note = _failure_note(csv_path, err, moved)
         if note:
             print(f"wmr-cosim: {note}", file=sys.stderr)
         return EXIT_USER_ERROR

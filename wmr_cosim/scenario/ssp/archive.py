@@ -11,16 +11,8 @@ import urllib.parse
 import zipfile
 from pathlib import Path
 
-from wmr_cosim.engine.archive import (
-    ArchiveError,
-    ArchiveLimits,
-    UnsafeArchiveError,
-    check_archive,
-)
 from wmr_cosim.errors import ScenarioError
-from wmr_cosim.scenario.ssp.schema import MAX_UNPACKED_BYTES, SSD_NAME
-
-MAX_XML_BYTES = 64 * 1024**2  # an SSD, SSV or SSM read whole into memory
+from wmr_cosim.scenario.ssp.schema import SSD_NAME, open_checked_ssp, read_xml_member
 
 
 def _unsafe_reason(name: str, info: zipfile.ZipInfo | None = None) -> str | None:
@@ -50,21 +42,9 @@ class Package:
             self.root = path.parent
             self.ssd_name = path.name
             return
-        # the checks every archive gets, FMUs too (wmr_cosim.engine.archive): escaping names,
-        # links, duplicates (a second SystemStructure.ssd would win), zip bombs
-        try:
-            check_archive(path, limits=ArchiveLimits(max_total_size=MAX_UNPACKED_BYTES))
-        except UnsafeArchiveError as err:
-            why = err.reason.removeprefix("refused: ")
-            raise ScenarioError(
-                f"unsafe archive entry or size ({why}); the SSP archive is refused", file=path
-            ) from None
-        except ArchiveError as err:
-            raise ScenarioError(f"cannot open the SSP archive: {err.reason}", file=path) from None
-        try:
-            self.zip = zipfile.ZipFile(path)
-        except (OSError, zipfile.BadZipFile) as err:
-            raise ScenarioError(f"cannot open the SSP archive: {err}", file=path) from None
+        # the checks every archive gets, FMUs too: escaping names, links, duplicates (a
+        # second SystemStructure.ssd would win), zip bombs
+        self.zip = open_checked_ssp(path)
         self.members = {
             posixpath.normpath(info.filename.replace("\\", "/")): info
             for info in self.zip.infolist()
@@ -111,14 +91,7 @@ class Package:
     def read(self, name: str) -> bytes:
         """An XML file of the package (SSD, SSV, SSM), whole: at most MAX_XML_BYTES."""
         if self.zip is not None:
-            info = self.members[name]
-            if info.file_size > MAX_XML_BYTES:
-                raise ScenarioError(
-                    f"{name} unpacks to {info.file_size} bytes, more than the limit of "
-                    f"{MAX_XML_BYTES} for an XML file of an SSP",
-                    file=self.path,
-                )
-            return self.zip.read(info)
+            return read_xml_member(self.zip, self.members[name], self.path)
         return (self.root / name).read_bytes()
 
     def extract(self, name: str, dest: Path) -> Path:

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import logging
+import zipfile
 from pathlib import Path
 
 from lxml import etree
 
+from wmr_cosim.engine.archive import ArchiveError, ArchiveLimits, UnsafeArchiveError, check_archive
 from wmr_cosim.errors import ScenarioError
 
 log = logging.getLogger(__name__)
@@ -47,6 +49,40 @@ PARAMETER_MAPPING_TYPE = "application/x-ssp-parameter-mapping"
 
 # an archive that unpacks to more than this is refused (a zip bomb, or not an SSP of FMUs)
 MAX_UNPACKED_BYTES = 4 * 1024**3
+MAX_XML_BYTES = 64 * 1024**2  # an SSD, SSV or SSM is read whole into memory: at most this
+
+
+def open_checked_ssp(path: Path) -> zipfile.ZipFile:
+    """An SSP archive after the checks every archive gets (:mod:`wmr_cosim.engine.archive`).
+
+    Escaping names, links, duplicate entries (a second SystemStructure.ssd would win), zip
+    bombs and absurd sizes are refused with a ScenarioError naming the file, before anything
+    is read.
+    """
+    try:
+        check_archive(path, limits=ArchiveLimits(max_total_size=MAX_UNPACKED_BYTES))
+    except UnsafeArchiveError as err:
+        why = err.reason.removeprefix("refused: ")
+        raise ScenarioError(
+            f"unsafe archive entry or size ({why}); the SSP archive is refused", file=path
+        ) from None
+    except ArchiveError as err:
+        raise ScenarioError(f"cannot open the SSP archive: {err.reason}", file=path) from None
+    try:
+        return zipfile.ZipFile(path)
+    except (OSError, zipfile.BadZipFile) as err:
+        raise ScenarioError(f"cannot open the SSP archive: {err}", file=path) from None
+
+
+def read_xml_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, path: Path) -> bytes:
+    """An XML entry of an SSP, whole, if it is not larger than :data:`MAX_XML_BYTES`."""
+    if info.file_size > MAX_XML_BYTES:
+        raise ScenarioError(
+            f"{info.filename} unpacks to {info.file_size} bytes, more than the limit of "
+            f"{MAX_XML_BYTES} for an XML file of an SSP",
+            file=path,
+        )
+    return zf.read(info)
 
 
 BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
@@ -110,13 +146,12 @@ def validate_ssd(source: str | Path | bytes) -> list[str]:
     else:
         path = Path(source)
         if path.suffix.lower() == ".ssp":
-            from wmr_cosim.scenario.ssp.archive import Package  # it imports this module
-
-            package = Package(path)  # the archive checks and size limits of the loader
-            try:
-                data = package.read(SSD_NAME)
-            finally:
-                package.close()
+            with open_checked_ssp(path) as zf:  # the archive checks of the loader
+                try:
+                    info = zf.getinfo(SSD_NAME)
+                except KeyError:
+                    raise ScenarioError(f"no {SSD_NAME} in the SSP", file=path) from None
+                data = read_xml_member(zf, info, path)
         else:
             data = path.read_bytes()
     return schema_errors(parse_xml(data, "SystemStructure.ssd"))
