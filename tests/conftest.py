@@ -32,11 +32,26 @@ def built_fmus3() -> dict[str, Path]:
     return {r.model_name: Path(r.path) for r in reports}
 
 
-@pytest.fixture(params=["2.0", "3.0"], ids=["fmi2", "fmi3"])
+@pytest.fixture(params=["python-fmi2", "python-fmi3", "native-fmi2", "native-fmi3"])
 def edition_fmus(request: pytest.FixtureRequest) -> dict[str, Path]:
-    """The component FMUs of each FMI edition in turn (for tests cheap enough to run on
-    both): model name -> path."""
-    return request.getfixturevalue("built_fmus" if request.param == "2.0" else "built_fmus3")
+    """The component FMUs of each edition in turn (for tests cheap enough to run on all): the
+    Python FMI 2.0 and 3.0 editions, and the native FMI 2.0 and 3.0 editions of the three
+    paper components (skipped without a C compiler): model name -> path."""
+    if request.param == "python-fmi2":
+        return request.getfixturevalue("built_fmus")
+    if request.param == "python-fmi3":
+        return request.getfixturevalue("built_fmus3")
+    from editions import native_fmu
+
+    names = ("TricyclePlant", "MotorControl", "PathController")
+    return _NativeFmus({name: native_fmu(name, request.param) for name in names})
+
+
+class _NativeFmus(dict):
+    """The native FMUs; asking for a component without a native edition skips the test."""
+
+    def __missing__(self, name: str) -> Path:
+        pytest.skip(f"{name} has no native edition")
 
 
 # --- closed loop of the three slave classes in plain Python ------------------------------
@@ -83,6 +98,7 @@ def run_slave_loop(
     path: dict[str, float] | None = None,
     commands: Callable[[float], dict[str, float]] | None = None,
     with_path: bool = True,
+    edition: str = "python",
 ) -> dict[str, np.ndarray]:
     """Step TricyclePlant, MotorControl (and PathController) as plain Python objects.
 
@@ -95,17 +111,18 @@ def run_slave_loop(
     ``plant``/``motor``/``path`` are parameter values set before initialization. Returns the
     outputs of all slaves (and the motor inputs, prefixed ``in_``) at t_0 .. t_N as arrays,
     with the values seen at t_k (after get-after-set, before the step from t_k).
+
+    ``edition``: which edition of the three components runs (``tests/editions.py``:
+    "python", the slave classes the pythonfmu FMUs run, or "native-fmi2" / "native-fmi3").
     """
-    from wmr_components.motor_control.slave import MotorControl
-    from wmr_components.path_controller.slave import PathController
-    from wmr_components.tricycle_plant.slave import TricyclePlant
+    from editions import make_slave
 
     slaves = {
-        "plant": TricyclePlant(instance_name="plant"),
-        "motor": MotorControl(instance_name="motor"),
+        "plant": make_slave("TricyclePlant", edition, "plant"),
+        "motor": make_slave("MotorControl", edition, "motor"),
     }
     if with_path:
-        slaves["path"] = PathController(instance_name="path")
+        slaves["path"] = make_slave("PathController", edition, "path")
     for key, values in (("plant", plant), ("motor", motor), ("path", path)):
         for name, value in (values or {}).items():
             setattr(slaves[key], name, value)

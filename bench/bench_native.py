@@ -1,0 +1,190 @@
+"""Benchmark: Fig. 4 (20 s at 1 ms) on the Python and the native editions, side by side.
+
+Four runs of the same system (paper_fig4.toml: Gauss-Seidel, the path controller at 10 ms,
+a row every 10 ms), alternating so that machine noise hits all alike, medians compared:
+
+- ``python_master``: our master on the pythonfmu FMI 2.0 editions;
+- ``native_master``: our master on the native FMI 2.0 editions (paper_fig4_native.toml);
+- ``cffi_floor``: the least a Python master must do on the native FMUs: the project's call
+  floor (``CallFloor`` of bench_fmi_cost.py) on paper_fig4_native.toml, one fmi2SetReal,
+  fmi2DoStep and fmi2GetReal per due instance through the master's cffi pointers, no checks
+  and no recording;
+- ``c_host``: the native FMUs in the project's C host (the floor without Python), started
+  as a process from an empty environment.
+
+Each run includes loading, instantiation and teardown. A cProfile of one native master run
+then says where the master's own time goes.
+
+Run by hand: ``python bench/bench_native.py [--repeats 5]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import io
+import pstats
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from bench_fmi_cost import CallFloor
+from common import write_json
+
+from wmr_cosim import build
+from wmr_cosim.build import native
+from wmr_cosim.engine.algorithms import FixedStep
+from wmr_cosim.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parent.parent
+FIG4 = ROOT / "scenarios" / "paper_fig4.toml"
+FIG4_NATIVE = ROOT / "scenarios" / "paper_fig4_native.toml"
+C_HOST = ROOT / "tests" / "c_host" / "cosim_host.c"
+
+_LOOP_TIME: list[float] = []
+
+
+def _timed_loop(original):
+    """Wrap the fixed-step algorithm's run() to measure the stepping loop alone (no
+    extraction, loading, instantiation, initialization or teardown)."""
+
+    def loop(self, *args, **kwargs):
+        t = time.perf_counter()
+        try:
+            return original(self, *args, **kwargs)
+        finally:
+            _LOOP_TIME.append(time.perf_counter() - t)
+
+    return loop
+
+
+FixedStep.run = _timed_loop(FixedStep.run)
+CallFloor.run = _timed_loop(CallFloor.run)
+
+
+def master(path: Path) -> float:
+    """Our master's run; returns the time of its stepping loop [s]."""
+    with load_scenario(path).cosimulation(rebuild=False) as sim:
+        sim.run()
+    return _LOOP_TIME.pop()
+
+
+def host_config(folder: Path) -> Path:
+    """The C host's configuration of Fig. 4 on the native FMUs (tests/test_importers.py)."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    try:
+        from test_importers import write_host_config
+    finally:
+        sys.path.pop(0)
+    config, _ = write_host_config(load_scenario(FIG4_NATIVE), folder)
+    return config
+
+
+def cffi_floor(path: Path) -> float:
+    """The project's call floor (``CallFloor`` of bench/bench_fmi_cost.py, an algorithm of the
+    engine: the master's loading and initialization, then one fmi2SetReal, fmi2DoStep and
+    fmi2GetReal per due instance through the same cffi pointers, no checks, no recording);
+    returns the time of its loop [s]."""
+    with load_scenario(path).cosimulation(rebuild=False) as sim:
+        sim.algorithm = CallFloor()
+        sim.run()
+    return _LOOP_TIME.pop()
+
+
+def run_c_host(exe: Path, config: Path, out: Path) -> float:
+    """The C host as a process; returns nan (its loop is not timed separately)."""
+    subprocess.run(["/usr/bin/env", "-i", str(exe), str(config), str(out)], check=True, env={})
+    return float("nan")
+
+
+def where_the_time_goes() -> list[tuple[str, float, float]]:
+    """cProfile of one native master run: (function, own time [s], share of the total)."""
+    with load_scenario(FIG4_NATIVE).cosimulation(rebuild=False) as sim:
+        profile = cProfile.Profile()
+        profile.enable()
+        sim.run()
+        profile.disable()
+    stream = io.StringIO()
+    stats = pstats.Stats(profile, stream=stream)
+    total = sum(v[2] for v in stats.stats.values())
+    top = sorted(stats.stats.items(), key=lambda kv: kv[1][2], reverse=True)[:12]
+    return [
+        (f"{Path(f).name}:{line}({name})", own, own / total)
+        for (f, line, name), (_, _, own, _, _) in top
+    ]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args()
+    if native.find_compiler() is None:
+        sys.exit("bench_native: no C compiler, the native editions cannot be built")
+    build.build(["TricyclePlant", "MotorControl", "PathController"], log=None)
+    work = Path(tempfile.mkdtemp(prefix="bench_native_"))
+    try:
+        exe = work / "cosim_host"
+        subprocess.run(
+            [native.find_compiler(), "-std=c99", "-O2", f"-I{native.fmi_header_dir()}",
+             str(C_HOST), "-o", str(exe), "-ldl"],
+            check=True,
+        )  # fmt: skip
+        config = host_config(work / "fmus")
+        runs = {
+            "python_master": lambda: master(FIG4),
+            "native_master": lambda: master(FIG4_NATIVE),
+            "cffi_floor": lambda: cffi_floor(FIG4_NATIVE),
+            "c_host": lambda: run_c_host(exe, config, work / "out.csv"),
+        }
+        samples: dict[str, list[float]] = {k: [] for k in runs}
+        loops: dict[str, list[float]] = {k: [] for k in runs}
+        for _ in range(args.repeats):
+            for name, fn in runs.items():
+                t = time.perf_counter()
+                loops[name].append(fn())
+                samples[name].append(time.perf_counter() - t)
+        med = {k: float(np.median(v)) for k, v in samples.items()}
+        loop = {k: float(np.median(v)) for k, v in loops.items() if k != "c_host"}
+        profile = where_the_time_goes()
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    steps = 20000
+    data = {
+        "scenario": "paper_fig4 (20 s, 1 ms base step, path at 10 ms, Gauss-Seidel)",
+        "repeats": args.repeats,
+        "median_total_s": med,
+        "median_loop_s": loop,
+        "samples_total_s": samples,
+        "samples_loop_s": loops,
+        "us_per_base_step_total": {k: 1e6 * v / steps for k, v in med.items()},
+        "us_per_base_step_loop": {k: 1e6 * v / steps for k, v in loop.items()},
+        "speedup_native_over_python_in_master_total": med["python_master"] / med["native_master"],
+        "speedup_native_over_python_in_master_loop": loop["python_master"] / loop["native_master"],
+        "master_loop_over_cffi_floor_loop": loop["native_master"] / loop["cffi_floor"],
+        "native_master_total_over_c_host_total": med["native_master"] / med["c_host"],
+        "profile_native_master_top": [
+            {"function": f, "own_s": own, "share": share} for f, own, share in profile
+        ],
+        "note": "total: wall time of the whole run incl. extraction, loading, instantiation and "
+        "teardown (the C host: its process); loop: the stepping loop alone. The cffi floor "
+        "uses FMUs extracted once beforehand.",
+    }
+    for k, v in med.items():
+        lp = loop.get(k, float("nan"))
+        print(f"{k:15s} total {v:7.3f} s ({1e6 * v / steps:6.2f} us/step)  loop {lp:7.3f} s "
+              f"({1e6 * lp / steps:6.2f} us/step)")  # fmt: skip
+    total_x = data["speedup_native_over_python_in_master_total"]
+    loop_x = data["speedup_native_over_python_in_master_loop"]
+    print(f"native/python in our master: total {total_x:.1f}x, loop {loop_x:.1f}x")
+    print(f"our master's loop / cffi floor's loop: {data['master_loop_over_cffi_floor_loop']:.3f}")
+    for f, own, share in profile:
+        print(f"  {share:6.1%} {own:7.3f} s  {f}")
+    print(write_json("native", data))
+
+
+if __name__ == "__main__":
+    main()
