@@ -53,7 +53,14 @@ def _handler(signum: int, frame: Any) -> None:
 
 
 def install() -> None:
-    """Make SIGINT and SIGTERM raise :class:`Interrupted` in this process (main thread)."""
+    """Make SIGINT and SIGTERM raise :class:`Interrupted` in this process (main thread).
+
+    From another thread (Python allows handlers in the main thread only) nothing changes.
+    """
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return
     for signum in SIGNALS:
         signal.signal(signum, _handler)
 
