@@ -18,7 +18,7 @@ from typing import Any
 
 from wmr_cosim.engine import interrupts, output_folder
 from wmr_cosim.engine.options import ALGORITHMS, FMU_LOGGING
-from wmr_cosim.errors import FMUError, WmrCosimError
+from wmr_cosim.errors import AlgebraicLoopError, FMUError, WmrCosimError
 from wmr_cosim.scenario import default_scenario, load
 
 EXIT_USER_ERROR = 2
@@ -186,11 +186,20 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
         print(describe_fmu(args.scenario))
         return 0
+    from wmr_cosim.engine.loops import LoopCoSimulation
+
     scenario = load(args.scenario or default_scenario())
     sim = scenario.cosimulation()
+    refused: AlgebraicLoopError | None = None
+    order: list[str] = []
     with sim:
-        sim.check()
-        order = sim.execution_order()
+        kinds = sim.instance_kinds()
+        try:
+            sim.check()
+            order = sim.execution_order()
+        except AlgebraicLoopError as err:  # listed below, then reported as before
+            refused = err
+        found = sim.found_loops() if isinstance(sim, LoopCoSimulation) else []
     print(f"scenario {scenario.name}: {scenario.description}")
     print(
         f"  time {scenario.start_time:g} .. {scenario.stop_time:g} s, base step "
@@ -199,7 +208,18 @@ def _cmd_info(args: argparse.Namespace) -> int:
     print("  instances:")
     for inst in scenario.instances.values():
         step = inst.step_multiple * scenario.base_step
-        print(f"    {inst.name:10s} {inst.fmu:24s} step {step:g} s ({inst.step_multiple} x base)")
+        version, interface = kinds[inst.name]
+        print(
+            f"    {inst.name:10s} {inst.fmu:24s} step {step:g} s ({inst.step_multiple} x base), "
+            f"FMI {version} {interface}"
+        )
+        if inst.solver is not None:
+            solver = inst.solver
+            max_step = "1/50 of the run" if solver.max_step is None else f"{solver.max_step:g} s"
+            print(
+                f"      solver {solver.method}, relative tolerance "
+                f"{solver.rtol:g}, max step {max_step}"
+            )
         for key, value in inst.parameters.items():
             print(f"      {key} = {value!r}")
         if inst.unconnected_inputs:  # fed by nothing on purpose (docs/scenarios.md)
@@ -209,7 +229,26 @@ def _cmd_info(args: argparse.Namespace) -> int:
         print(f"    {src} -> {dst}")
     for target, source in scenario.sources.items():
         print(f"    {source!r} -> {target}")
+    if refused is not None:
+        print(
+            "  loops (solver 'refuse', the default): algebraic loop "
+            + " -> ".join(refused.loop)
+            + " refused; [scenario.loops] solver = 'newton' or 'fixed-point' solves it"
+        )
+        raise refused
     print(f"  execution order ({scenario.algorithm}): {' -> '.join(order)}")
+    if scenario.loops is not None and scenario.loops.active:
+        settings = scenario.loops
+        print(
+            f"  loops ([scenario.loops] solver {settings.solver}, tolerance "
+            f"{settings.tolerance:g}, max_iterations {settings.max_iterations}"
+            + (", iterate" if settings.iterate else "")
+            + "):"
+        )
+        for loop in found:
+            print(f"    {loop.describe(settings.solver)}")
+        if not found:
+            print("    none (no algebraic loop, and iterate is off)")
     return 0
 
 

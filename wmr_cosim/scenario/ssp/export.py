@@ -5,7 +5,7 @@ connector unless connected (fmpy's ``simulate_ssp`` refuses them), Enumeration c
 with their type and ``ssv:Enumeration`` values (or, for libcosim, which aborts on any
 Enumeration, none and ``ssv:Integer``: ``enumerations="integers"``), files named by String
 parameters bundled under ``resources/files/``, an ``ElementGeometry`` for each component, and
-``[scenario.adaptive]`` in our annotation.
+``[scenario.adaptive]`` and ``[scenario.loops]`` in our annotation.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from lxml import etree
 
 from wmr_cosim.engine.model_description import unit_of
 from wmr_cosim.errors import ScenarioError
+from wmr_cosim.scenario.interface import solver_table
 from wmr_cosim.scenario.model import Scenario
 from wmr_cosim.scenario.ssp.schema import (
     BASE_UNITS,
@@ -39,6 +40,7 @@ from wmr_cosim.scenario.ssp.schema import (
     qname,
     schema_errors,
 )
+from wmr_cosim.scenario.ssp.types import INTERFACE_IMPLEMENTATION, is_array, ssp_type
 
 
 def _float_text(value: float) -> str:
@@ -51,11 +53,12 @@ def _connector_type(parent: etree._Element, mv: Any) -> None:
     An Enumeration names its type, defined in the SSD's ``ssd:Enumerations`` (libcosim refuses
     a whole file with an Enumeration connector without a type element).
     """
-    if mv.type == "Real":
+    kind = ssp_type(mv)  # FMI 3.0 Float64/Float32 are Real, its integer types Integer
+    if kind == "Real":
         attrib = {"unit": unit_of(mv)} if unit_of(mv) else {}
         etree.SubElement(parent, qname("ssc", "Real"), attrib)
-    elif mv.type in ("Integer", "Boolean", "String"):
-        etree.SubElement(parent, qname("ssc", mv.type))
+    elif kind in ("Integer", "Boolean", "String"):
+        etree.SubElement(parent, qname("ssc", kind))
     elif mv.type == "Enumeration" and mv.declaredType is not None:
         etree.SubElement(parent, qname("ssc", "Enumeration"), {"name": mv.declaredType.name})
 
@@ -72,7 +75,7 @@ def _writes_connector(mv: Any, connected: bool, enumerations: str) -> bool:
         return connected
     if mv.type == "Enumeration":
         return mv.declaredType is not None and (enumerations == "items" or connected)
-    return mv.type in ("Real", "Integer", "Boolean")
+    return ssp_type(mv) in ("Real", "Integer", "Boolean")
 
 
 def _enumeration_item(mv: Any, value: Any, where: str) -> str:
@@ -93,7 +96,12 @@ def _enumeration_item(mv: Any, value: Any, where: str) -> str:
 def _parameter_value(
     parent: etree._Element, mv: Any, value: Any, where: str, enumerations: str = "items"
 ) -> None:
-    if mv.type == "Real":
+    kind = ssp_type(mv)
+    if is_array(mv):
+        raise ScenarioError(
+            f"{mv.name} is an FMI 3.0 array; SSP 1.0 parameter values are scalar", field=where
+        )
+    if kind == "Real":
         attrib = {"value": _float_text(value)}
         if unit_of(mv):
             attrib["unit"] = unit_of(mv)
@@ -104,11 +112,11 @@ def _parameter_value(
             qname("ssv", "Enumeration"),
             {"value": _enumeration_item(mv, value, where), "name": mv.declaredType.name},
         )
-    elif mv.type in ("Integer", "Enumeration"):
+    elif kind in ("Integer", "Enumeration"):
         etree.SubElement(parent, qname("ssv", "Integer"), {"value": str(int(value))})
-    elif mv.type == "Boolean":
+    elif kind == "Boolean":
         etree.SubElement(parent, qname("ssv", "Boolean"), {"value": "true" if value else "false"})
-    elif mv.type == "String":
+    elif kind == "String":
         etree.SubElement(parent, qname("ssv", "String"), {"value": str(value)})
     else:
         raise ScenarioError(f"cannot write a {mv.type} value to SSP", field=where)
@@ -145,7 +153,7 @@ def _parameter_set(
     for mv, value in entries:
         p = etree.SubElement(params, qname("ssv", "Parameter"), {"name": mv.name})
         _parameter_value(p, mv, value, f"{where}.{mv.name}", enumerations)
-        if mv.type == "Real" and unit_of(mv) and unit_of(mv) not in used_units:
+        if ssp_type(mv) == "Real" and unit_of(mv) and unit_of(mv) not in used_units:
             used_units.append(unit_of(mv))
     if used_units:
         unit_defs = etree.SubElement(pset, qname("ssv", "Units"))
@@ -275,6 +283,7 @@ def export_ssp(
     path = Path(path)
     sim = scenario.cosimulation(fmu_dir=fmu_dir, rebuild=rebuild)
     sim.check()  # raises a WmrCosimError for anything the master would refuse
+    kinds = sim.instance_kinds()  # name -> (FMI version, interface the run uses)
     mds = {spec.name: fmpy.read_model_description(str(spec.fmu), validate=False)
            for spec in sim.instances}  # fmt: skip
     variables = {name: {v.name: v for v in md.modelVariables} for name, md in mds.items()}
@@ -341,7 +350,7 @@ def export_ssp(
                 "name": spec.name,
                 "type": FMU_TYPE,
                 "source": resources[spec.fmu.resolve()],
-                "implementation": "CoSimulation",
+                "implementation": INTERFACE_IMPLEMENTATION[kinds[spec.name][1]],
             },
         )
         connectors = etree.SubElement(comp, qname("ssd", "Connectors"))
@@ -353,13 +362,21 @@ def export_ssp(
             if kind == "input" and name not in connected_inputs:
                 continue
             connected = name in connected_inputs or name in connected_outputs
+            if is_array(mv):
+                if connected:
+                    raise ScenarioError(
+                        f"{name} is an FMI 3.0 array; SSP 1.0 connectors are scalar, so its "
+                        "connection cannot be exported",
+                        field="connections",
+                    )
+                continue  # no SSP 1.0 connector for an array
             if not _writes_connector(mv, connected, enumerations):
                 continue
             conn = etree.SubElement(
                 connectors, qname("ssd", "Connector"), {"name": mv.name, "kind": kind}
             )
             _connector_type(conn, mv)
-            if mv.type == "Real" and unit_of(mv):
+            if ssp_type(mv) == "Real" and unit_of(mv):
                 used_units.add(unit_of(mv))
             if mv.type == "Enumeration" and mv.declaredType is not None:
                 enumerations_used.setdefault(mv.declaredType.name, mv.declaredType)
@@ -471,6 +488,8 @@ def export_ssp(
         component = scenario.instances[spec.name].component
         if component:
             attrib["component"] = component
+        if spec.solver is not None:
+            attrib["solver"] = json.dumps(solver_table(spec.solver))
         element = etree.SubElement(wmr, f"{{{WMR_NS}}}Instance", attrib)
         for name in spec.unconnected_inputs:  # fed by nothing on purpose (FMU names)
             etree.SubElement(element, f"{{{WMR_NS}}}Unconnected", {"input": name})
@@ -484,6 +503,12 @@ def export_ssp(
     if scenario.adaptive is not None:
         adaptive = etree.SubElement(wmr, f"{{{WMR_NS}}}Adaptive")
         adaptive.text = json.dumps(_adaptive_table(scenario.adaptive))
+    if scenario.loops is not None:  # [scenario.loops], every field (all JSON values)
+        loops = etree.SubElement(wmr, f"{{{WMR_NS}}}Loops")
+        loops.text = json.dumps(
+            {f.name: getattr(scenario.loops, f.name) for f in fields(scenario.loops)}
+            | {"nominal": dict(scenario.loops.nominal)}
+        )
     for target, entry in bundled.items():
         etree.SubElement(wmr, f"{{{WMR_NS}}}File", {"parameter": target, "source": entry})
 
