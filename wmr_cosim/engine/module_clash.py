@@ -34,7 +34,7 @@ __all__ = [
 ]
 
 _RESOURCES = "resources/"
-_NOT_COMPARED = {"pythonfmu"}  # the runtime package pythonfmu bundles into every FMU
+_NOT_COMPARED = {"pythonfmu", "pythonfmu3"}  # the runtime packages bundled into every FMU
 
 # module name -> (digest of its code, the FMU it was loaded from), for this process
 _LOADED: dict[str, tuple[str, Path]] = {}
