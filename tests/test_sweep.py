@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 import signal
 import subprocess
 import sys
@@ -34,7 +35,12 @@ ROBUSTNESS = ROOT / "scenarios" / "sweeps" / "robustness.toml"
 FAULT_FMU_SOURCE = '''
 """Sweep test FMU. fault 0: nothing (y = end time of the last step); 1: os._exit(3) at
 fault_time; 2: hangs in do_step from fault_time; 3: do_step raises at fault_time (fmi2Fatal);
-4: exit_initialization_mode raises. Every step first sleeps step_sleep seconds."""
+4: exit_initialization_mode raises; 5: at fault_time forks a child that lives on (its pid
+written to the file $WMR_TEST_FORKED) and hangs. Every step first sleeps step_sleep seconds.
+With $WMR_TEST_GATE set (a FIFO; GATE.ready another), a run with fault_time >= 2 opens
+GATE.ready for writing at its first step (which blocks until the test reads it: the run is
+under way) and then reads GATE, which blocks until the test opens it: the test decides when,
+whatever the speed of the machine."""
 
 import os
 import time
@@ -66,8 +72,21 @@ class TstSweepFault(Fmi2Slave):
             raise RuntimeError("refusing to initialize")
 
     def do_step(self, current_time, step_size):
+        gate = os.environ.get("WMR_TEST_GATE")
+        if gate and current_time == 0.0 and self.fault_time >= 2:
+            open(gate + ".ready", "w").close()
+            open(gate).read()
         if self.step_sleep > 0.0:
             time.sleep(self.step_sleep)
+        if self.fault == 5 and current_time >= self.fault_time - 1e-9:
+            pid = os.fork()
+            if pid == 0:  # the grandchild: holds the server's pipes until it is killed
+                while True:
+                    time.sleep(3600)
+            with open(os.environ["WMR_TEST_FORKED"], "w") as fh:
+                fh.write(str(pid))
+            while True:
+                pass
         if self.fault in (1, 2, 3) and current_time >= self.fault_time - 1e-9:
             if self.fault == 1:
                 os._exit(3)
@@ -363,7 +382,7 @@ def test_failed_runs_are_recorded_and_the_others_go_on(tmp_path, fault_fmu):
         [sweep]
         timeout = 2.0
         [grid]
-        "f.fault" = [0, 1, 2, 3, 4, 0.5]
+        "f.fault" = [0, 1, 2, 3, 4]
         """,
     )
     out = tmp_path / "out"
@@ -372,8 +391,8 @@ def test_failed_runs_are_recorded_and_the_others_go_on(tmp_path, fault_fmu):
     assert time.monotonic() - started < 60
     rows = table(out / "sweep.csv")
     status = [r["status"] for r in rows]
-    assert status == ["ok", "crashed", "timeout", "error", "error", "error"]
-    assert outcome.counts == {"ok": 1, "error": 3, "timeout": 1, "crashed": 1}
+    assert status == ["ok", "crashed", "timeout", "error", "error"]
+    assert outcome.counts == {"ok": 1, "error": 2, "timeout": 1, "crashed": 1}
     assert float(rows[0]["t_end"]) == pytest.approx(0.2)
     assert "exited with status 3" in rows[1]["error"]
     assert "timeout of 2 s" in rows[2]["error"] and "do_step" in rows[2]["error"]
@@ -381,18 +400,60 @@ def test_failed_runs_are_recorded_and_the_others_go_on(tmp_path, fault_fmu):
     assert "fmi2DoStep" in rows[3]["error"] and "fault at t=0.05" in rows[3]["error"]
     assert float(rows[3]["t_end"]) == pytest.approx(0.05)  # the rows computed before
     assert "fmi2ExitInitializationMode" in rows[4]["error"]
-    assert "f.fault" in rows[5]["error"] and "integer" in rows[5]["error"]  # refused value
 
     # run again: everything is done, nothing runs
     n_lines = len(records(out))
     again = run_sweep(sweep_file, out, workers=2, progress=False, plots=False)
-    assert again.skipped == 6 and len(records(out)) == n_lines
+    assert again.skipped == 5 and len(records(out)) == n_lines
     # --retry-failed runs the failed ones again, and only them
     retried = run_sweep(
         sweep_file, out, workers=2, progress=False, plots=False, retry_failed=True, timeout=1.0
     )
-    assert retried.skipped == 1 and len(records(out)) == n_lines + 5
+    assert retried.skipped == 1 and len(records(out)) == n_lines + 4
     assert "timeout of 1 s" in retried.records[2]["error"]
+
+
+def test_a_value_the_variable_cannot_take_fails_the_sweep_when_planned(tmp_path, fault_fmu):
+    # issue 18: 0.5 for an Integer used to become one failed run per such value, exit 0
+    base = write_fault_base(tmp_path, fault_fmu)
+    sweep_file = write(
+        tmp_path / "bad.toml", f'base = "{base.name}"\n[grid]\n"f.fault" = [0, 0.5]\n'
+    )
+    with pytest.raises(ScenarioError, match=r"0\.5 cannot be set on f\.fault, an Integer"):
+        run_sweep(sweep_file, tmp_path / "out", workers=1, progress=False, plots=False)
+
+
+def test_a_timeout_ends_what_a_forking_fmu_started(tmp_path, fault_fmu):
+    # before: the run took the grandchild's lifetime (unbounded: this one never exits)
+    base = write_fault_base(tmp_path, fault_fmu)
+    sweep_file = write(
+        tmp_path / "fork.toml",
+        f'base = "{base.name}"\n[sweep]\ntimeout = 2.0\n[grid]\n"f.fault" = [5]\n',
+    )
+    forked = tmp_path / "forked.pid"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "wmr_cosim.cli", "sweep", str(sweep_file), "--out",
+         str(tmp_path / "out"), "--workers", "1", "-q", "--no-plot"],
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "WMR_TEST_FORKED": str(forked)},
+    )  # fmt: skip
+    try:
+        _, err = proc.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        _, err = proc.communicate()
+    grandchild = int(forked.read_text())
+    try:
+        state = Path(f"/proc/{grandchild}/stat").read_text().split(")")[-1].split()[0]
+    except FileNotFoundError:
+        state = "gone"
+    ours = state != "gone" and b"sweep.servers" in Path(f"/proc/{grandchild}/cmdline").read_bytes()
+    if state not in ("gone", "Z") and ours:  # the test failed: do not leave it running
+        os.kill(grandchild, signal.SIGKILL)
+    assert proc.returncode == 0, err
+    assert [r["status"] for r in table(tmp_path / "out" / "sweep.csv")] == ["timeout"]
+    assert state in ("gone", "Z")  # killed with its process group (a zombie until reaped)
 
 
 def test_a_changed_sweep_runs_only_what_is_new(tmp_path, fault_fmu):
@@ -411,35 +472,59 @@ def test_a_changed_sweep_runs_only_what_is_new(tmp_path, fault_fmu):
     assert [r["f.fault_time"] for r in table(out / "sweep.csv")] == ["3", "1", "2"]
 
 
+def wait_for_fifo_writer(path: str, proc: subprocess.Popen, limit: float = 300.0) -> None:
+    """Block until a writer opens (and closes) the FIFO ``path``; fail if ``proc`` dies first.
+
+    The open blocks in a helper thread; ``limit`` only turns a bug into a failure instead of a
+    hang (it is not a synchronisation: the FMU decides when it opens the FIFO).
+    """
+    import threading
+
+    opened = threading.Event()
+
+    def read() -> None:
+        with open(path) as fh:
+            fh.read()
+        opened.set()
+
+    threading.Thread(target=read, daemon=True).start()
+    waited = 0.0
+    while not opened.wait(0.5):
+        waited += 0.5
+        assert proc.poll() is None, proc.communicate()[1]
+        assert waited < limit, "the gated run never started"
+
+
 def test_interrupted_sweep_keeps_finished_runs_and_goes_on(tmp_path, fault_fmu):
+    # Deterministic on a loaded machine: run 0 finishes, run 1 blocks on a FIFO this test
+    # never opens, so the signal always lands mid-sweep (it once landed after the end).
     base = write_fault_base(tmp_path, fault_fmu)
     sweep_file = write(
-        tmp_path / "slow.toml",
+        tmp_path / "gated.toml",
         f"""\
         base = "{base}"
-        [parameters]
-        "f.step_sleep" = 0.015    # 20 steps: 0.3 s a run
         [grid]
         "f.fault_time" = [1, 2, 3, 4, 5, 6, 7, 8]
         """,
     )
     out = tmp_path / "out"
+    gate = tmp_path / "gate"
+    os.mkfifo(gate)
+    os.mkfifo(f"{gate}.ready")
     proc = subprocess.Popen(
         [sys.executable, "-m", "wmr_cosim.cli", "sweep", str(sweep_file), "--out", str(out),
          "--workers", "1", "-q", "--no-plot"],
         stderr=subprocess.PIPE,
         text=True,
+        env={**os.environ, "WMR_TEST_GATE": str(gate)},
     )  # fmt: skip
-    runs_file = out / "runs.jsonl"
-    deadline = time.monotonic() + 120
-    while not (runs_file.is_file() and runs_file.stat().st_size) and time.monotonic() < deadline:
-        time.sleep(0.02)
+    wait_for_fifo_writer(f"{gate}.ready", proc)  # run 1 is under way, run 0 recorded
     proc.send_signal(signal.SIGINT)  # as Ctrl-C does
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert "interrupted" in err and "Traceback" not in err
     first = records(out)
-    assert 1 <= len(first) < 8
+    assert len(first) == 1
     assert {r["status"] for r in first} == {"ok"}  # the run cut short is not recorded
     assert len(table(out / "sweep.csv")) == len(first)
 

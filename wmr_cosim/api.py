@@ -40,6 +40,7 @@ python-control's ``params`` for parameter values):
 | ``monolithic`` | ``--monolithic`` | - | - |
 | ``isolate`` | ``--isolate`` | - | - |
 | ``timeout`` | ``--timeout S`` | - | ``timeout`` |
+| ``memory_limit`` | ``--memory-limit MB`` | - | - |
 
 Swapping an FMU (``swap={"path": "MyController.fmu"}``) replaces the FMU of an instance and
 keeps everything else: its connections, step multiple and the parameter values the scenario
@@ -205,6 +206,9 @@ def end_process(code: int = 0) -> NoReturn:
     import logging
     import os
 
+    from wmr_cosim.scenario.ssp.archive import remove_extracted
+
+    remove_extracted()  # os._exit skips atexit, which would have removed them
     logging.shutdown()
     sys.stdout.flush()
     sys.stderr.flush()

@@ -8,6 +8,9 @@ import math
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from wmr_cosim.engine import output_folder
 from wmr_cosim.robot.design import (
     DEFAULT_SEPARATION,
     DEFAULT_TOLERANCE,
@@ -26,10 +29,23 @@ def _cmd_design(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.tolerance) and args.tolerance > 0.0):
         raise DesignError(f"--tolerance {args.tolerance!r}: must be a positive fraction")
     if args.write:
+        if Path(args.write).is_dir():
+            raise DesignError(f"--write {args.write}: is a folder; give the new scenario's file")
         setup = loop_setup(scenario)  # --write needs the whole loop: fail before the work
-    report = run_design(
-        scenario, args.k, args.separation, args.tolerance, scenario_gains=args.scenario_gains
-    )
+    out_dir = None
+    if args.out or not args.no_plot:  # made (or refused) before the work
+        out_dir = output_folder.prepare(
+            args.out or Path("results") / f"{scenario.name}_design", "--out"
+        )
+    try:
+        report = run_design(
+            scenario, args.k, args.separation, args.tolerance, scenario_gains=args.scenario_gains
+        )
+    except (ArithmeticError, np.linalg.LinAlgError, ValueError) as err:
+        raise DesignError(
+            f"the design cannot be computed for these numbers ({type(err).__name__}: {err}); "
+            "are --k and --separation within a physical range?"
+        ) from None
     print(format_report(report))
     if args.write:
         source = scenario.path.name if scenario.path else scenario.name
@@ -41,9 +57,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
             f"{report.separation:g}` applied to {source}",
         )
         print(f"\nwrote {out} (the scenario with the designed gains)")
-    if args.out or not args.no_plot:
-        out_dir = Path(args.out or Path("results") / f"{scenario.name}_design")
-        out_dir.mkdir(parents=True, exist_ok=True)
+    if out_dir is not None:
         summary = out_dir / "design.json"
         summary.write_text(json.dumps(report.to_json(), indent=2) + "\n")
         print(f"\n  summary: {summary}")

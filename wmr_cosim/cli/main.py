@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from wmr_cosim.engine import interrupts, output_folder
 from wmr_cosim.engine.options import ALGORITHMS, FMU_LOGGING
 from wmr_cosim.errors import AlgebraicLoopError, FMUError, WmrCosimError
 from wmr_cosim.scenario import default_scenario, load
@@ -75,31 +76,54 @@ def _output_names(args: argparse.Namespace, scenario: Any) -> list[str] | None:
     return names
 
 
-def _failure_note(csv_path: Path, err: FMUError, written_before: int | None) -> str:
+def _failure_note(csv_path: Path, err: FMUError, set_aside: list[Path]) -> str:
     """What is true about the results file after a failed run (the error may say it already)."""
     if str(csv_path) in str(err):
         return ""  # the master's message says how many rows were saved where
     if not csv_path.is_file():
+        earlier = [p for p in set_aside if p.name == csv_path.name]
+        if earlier:  # set aside when the run started: never taken for this run's
+            return f"no rows were computed; the earlier run's results are in {earlier[0]}"
         return f"no rows were computed; {csv_path} was not written"
-    if written_before is not None and csv_path.stat().st_mtime_ns == written_before:
-        return f"no rows were computed; {csv_path} is from an earlier run and was left as it was"
     return f"results up to the failure are in {csv_path}"
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from wmr_cosim import api
-    from wmr_cosim.robot import report as robot
     from wmr_cosim.scenario import parse_override
 
     scenario = load(args.scenario or default_scenario())  # TOML, SSP or one FMU, by suffix
     scenario = scenario.with_overrides(dict(parse_override(s) for s in args.set))
-    out_dir = Path(args.out or Path("results") / scenario.name)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    # absolute before any FMU runs (one may chdir); locked: one run per folder at a time
+    out_dir = output_folder.prepare(args.out or Path("results") / scenario.name, "--out")
+    with output_folder.FolderLock(out_dir, "wmr-cosim run"):
+        # an earlier run's files must never look like this run's (a run killed midway)
+        stale = [f"{scenario.name}_{kind}.png" for kind in scenario.plots]
+        moved = output_folder.set_aside_stale(out_dir, [*_RUN_FILES, *stale])
+        if moved:
+            _print(args, f"  results of an earlier run moved to {moved[0].parent}")
+        return _run_into(args, scenario, out_dir, moved)
+
+
+# what `run` writes into its folder (set aside when a new run starts)
+_RUN_FILES = (
+    "results.csv",
+    "results.units.json",
+    "summary.json",
+    "timing.json",
+    "steps.csv",
+    "steps.png",
+)
+
+
+def _run_into(args: argparse.Namespace, scenario: Any, out_dir: Path, moved: list[Path]) -> int:
+    from wmr_cosim import api
+    from wmr_cosim.robot import report as robot
+
     csv_path = out_dir / "results.csv"
-    before = csv_path.stat().st_mtime_ns if csv_path.is_file() else None
     if args.monolithic and args.real_time is not None:
         print("wmr-cosim run: error: --real-time paces co-simulations only", file=sys.stderr)
         return EXIT_USER_ERROR
+
     try:
         result = api.simulate(
             scenario,
@@ -116,10 +140,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
             isolate=args.isolate,
             timeout=args.timeout,
             real_time=args.real_time,
+            memory_limit=None if args.memory_limit is None else int(args.memory_limit * 2**20),
         )
     except FMUError as err:
         print(f"wmr-cosim: error: {err}", file=sys.stderr)
-        note = _failure_note(csv_path, err, before)
+        note = _failure_note(csv_path, err, moved)
         if note:
             print(f"wmr-cosim: {note}", file=sys.stderr)
         return EXIT_USER_ERROR
@@ -197,6 +222,8 @@ def _cmd_info(args: argparse.Namespace) -> int:
             )
         for key, value in inst.parameters.items():
             print(f"      {key} = {value!r}")
+        if inst.unconnected_inputs:  # fed by nothing on purpose (docs/scenarios.md)
+            print(f"      unconnected, at start value: {', '.join(inst.unconnected_inputs)}")
     print("  connections:")
     for src, dst in scenario.connections:
         print(f"    {src} -> {dst}")
@@ -229,6 +256,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     from fmpy.validation import validate_fmu
 
     from wmr_cosim import build
+    from wmr_cosim.engine.archive import ArchiveError, check_archive
 
     paths = [Path(p) for p in args.fmus]
     if not paths:
@@ -238,6 +266,13 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         if not path.is_file():
             print(f"{path}: no such file", file=sys.stderr)
             failed += 1
+            continue
+        try:  # the archive checks `run` applies (path traversal, links, zip bombs) come first
+            check_archive(path)
+        except ArchiveError as err:
+            failed += 1
+            print(f"{path}: 1 problem(s)")
+            print(f"  {err.reason}")
             continue
         problems = validate_fmu(str(path))
         if problems:
@@ -355,6 +390,13 @@ def make_parser() -> argparse.ArgumentParser:
         metavar="S",
         help="with --isolate (implied): stop the run after S seconds of wall time",
     )
+    p.add_argument(
+        "--memory-limit",
+        type=float,
+        metavar="MB",
+        help="with --isolate (implied): the co-simulation process may map at most MB MiB "
+        "(its address space); beyond, its allocations fail and the run stops",
+    )
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser(
@@ -386,6 +428,7 @@ def main(argv: list[str] | None = None) -> int:
         argv: the arguments after ``wmr-cosim`` (None: ``sys.argv[1:]``).
     """
     args = make_parser().parse_args(argv)
+    interrupts.install()  # SIGINT and SIGTERM alike: stop between steps, keep rows, 130/143
     # -q: warnings and errors only (the informational lines go with the summary)
     level = logging.WARNING if getattr(args, "quiet", False) else logging.INFO
     logging.basicConfig(level=level, format="%(name)s: %(levelname)s: %(message)s")
@@ -394,13 +437,23 @@ def main(argv: list[str] | None = None) -> int:
     except WmrCosimError as err:
         print(f"wmr-cosim: error: {err}", file=sys.stderr)
         return EXIT_USER_ERROR
-    except KeyboardInterrupt:
-        print("wmr-cosim: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
     except BrokenPipeError:
         # the reader went away (`wmr-cosim info | head`): nothing is wrong with the command
         _silence_stdout()
         return 0
+    except OSError as err:  # a file the command reads or writes: name it, no traceback
+        print(f"wmr-cosim: error: {_os_error_text(err)}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    except KeyboardInterrupt as err:  # SIGINT or SIGTERM (interrupts.py): 130 or 143
+        print(f"wmr-cosim: {err or 'interrupted'}", file=sys.stderr)
+        return interrupts.exit_status(err)
+
+
+def _os_error_text(err: OSError) -> str:
+    where = f"{err.filename}: " if err.filename is not None else ""
+    if err.filename2 is not None:
+        where = f"{err.filename} -> {err.filename2}: "
+    return f"{where}{err.strerror or err}"
 
 
 def _silence_stdout() -> None:
@@ -426,7 +479,10 @@ def entry() -> None:
     """
     import os
 
+    from wmr_cosim.scenario.ssp.archive import remove_extracted
+
     code = main()
+    remove_extracted()  # os._exit skips atexit, which would have removed them
     logging.shutdown()
     for stream in (sys.stdout, sys.stderr):
         try:

@@ -49,6 +49,7 @@ from typing import Any
 import numpy as np
 from fmpy.fmi2 import fmi2True
 
+from wmr_cosim.engine import interrupts
 from wmr_cosim.engine.instance import DISCARD, HotCalls, Instance
 from wmr_cosim.engine.options import FIXED_STEP_ALGORITHMS
 from wmr_cosim.engine.plan import Plan
@@ -99,8 +100,8 @@ class RunContext:
         recorder, state = self.recorder, self.state
         count = recorder.count
         rows = recorder.rows
-        if count >= len(rows):  # never: the plan counts the record steps; memmove can't check
-            raise RuntimeError(f"internal error: row {count} of {len(rows)} at t={t!r}")
+        if count >= len(rows):  # the recorder grows as the rows come; memmove can't check
+            rows = recorder.grow()
         state[0] = t
         if self._contiguous:
             ctypes.memmove(
@@ -396,6 +397,7 @@ class FixedStep(Algorithm):
         stop_after = n_steps  # earlier when an FMU asks to end the run
         chores = Housekeeping(ctx, n_steps, "step", "co-simulation")
         busy = chores.active
+        pending = interrupts.PENDING  # a SIGINT/SIGTERM noted during the step (interrupts.py)
         n1 = 0
         try:
             for n in range(n_steps):
@@ -428,6 +430,8 @@ class FixedStep(Algorithm):
                     chores.tick(n1, t0 + n1 * h)
                 if n1 >= stop_after:
                     break
+                if pending:
+                    interrupts.raise_pending()
         finally:
             chores.close(n1)  # n1: the last macro step completed
 

@@ -19,12 +19,19 @@ An FMU is native code loaded into the process that calls it. One that crashes (a
   child could not remove them itself.
 
 The co-simulation is sent to the child with :mod:`pickle`: its sources must be picklable (the
-scenario-file sources of :mod:`wmr_cosim.engine.sources` are; a lambda is not).
+scenario-file sources of :mod:`wmr_cosim.engine.sources` are; a lambda is not). What comes
+back is never unpickled: the child runs the FMUs' code, so its outcome is untrusted; it
+reports in JSON (status, exception class name, message, plain fields) with the rows in a CSV
+beside it, and only exception classes of this package or Python's built-ins are rebuilt.
 """
 
 from __future__ import annotations
 
+import builtins
+import contextlib
 import faulthandler
+import functools
+import json
 import logging
 import os
 import pickle
@@ -36,24 +43,30 @@ import sys
 import tempfile
 import time
 import traceback
+from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from wmr_cosim.engine import interrupts
 from wmr_cosim.engine.results import Result, partial_path
 from wmr_cosim.errors import IsolatedRunError, WmrCosimError
 
 if TYPE_CHECKING:
     from wmr_cosim.engine.master import CoSimulation
 
-__all__ = ["IsolatedRunError", "run_isolated"]
+__all__ = ["IsolatedRunError", "run_here_or_isolated", "run_isolated"]
 
 log = logging.getLogger(__name__)
 
+_ROWS_NAME = "rows.csv"  # the child's result rows, beside its outcome
+_OUTCOME_LIMIT = 16 * 1024**2  # bytes of outcome JSON read (messages, logs, a traceback)
+_STOP_WAIT = 5.0  # s an interrupted child gets to save its rows before it is killed
 _STACK_FRAMES = 4  # innermost frames quoted in an IsolatedRunError
 _DUMP_WAIT = 1.0  # s to let the child dump its stack before it is killed
 #: A line of a faulthandler dump that names a Python frame (file, line, function).
 FRAME_LINE = re.compile(r'^\s*File "(?P<file>[^"]+)", line (?P<line>\d+) in (?P<func>\S+)')
-_EXTRACTED = re.compile(r"wmr_cosim_[^/\\]+[/\\]\d+_(?P<instance>[^/\\]+)[/\\]resources[/\\]")
+# the master's extraction folder of an FMU: wmr_cosim_XXXX/<index of its first instance>/
+_EXTRACTED = re.compile(r"wmr_cosim_[^/\\]+[/\\](?P<index>\d+)[/\\]resources[/\\]")
 
 
 def signal_name(number: int) -> str:
@@ -65,7 +78,11 @@ def signal_name(number: int) -> str:
 
 
 def run_isolated(
-    sim: CoSimulation, *, timeout: float | None = None, python: str | None = None
+    sim: CoSimulation,
+    *,
+    timeout: float | None = None,
+    python: str | None = None,
+    memory_limit: int | None = None,
 ) -> Result:
     """Run ``sim`` in a child process and return its :class:`Result`.
 
@@ -77,6 +94,10 @@ def run_isolated(
     timeout raise :class:`IsolatedRunError`. ``python`` is the interpreter of the child
     (default: this one).
     """
+    if memory_limit is not None and not (isinstance(memory_limit, int) and memory_limit > 0):
+        raise WmrCosimError(
+            f"--memory-limit must be a positive number of bytes, got {memory_limit!r}"
+        )
     if timeout is not None and not timeout > 0:
         raise WmrCosimError(f"--timeout must be a positive number of seconds, got {timeout!r}")
     sim.check()
@@ -92,15 +113,52 @@ def run_isolated(
 
     root = Path(tempfile.mkdtemp(prefix="wmr_cosim_isolate_"))
     try:
-        return _supervise(sim, payload, root, timeout, python or sys.executable)
+        return _supervise(sim, payload, root, timeout, python or sys.executable, memory_limit)
     finally:
         shutil.rmtree(root, ignore_errors=True)
 
 
-def _supervise(
-    sim: CoSimulation, payload: bytes, root: Path, timeout: float | None, python: str
+def run_here_or_isolated(
+    sim: CoSimulation,
+    *,
+    isolate: bool = False,
+    timeout: float | None = None,
+    memory_limit: int | None = None,
 ) -> Result:
-    job_file, outcome_file, stack_file = root / "job.pkl", root / "outcome.pkl", root / "stack.txt"
+    """Run ``sim`` in this process, or in a child process if asked or if it must.
+
+    It must when one of its pythonfmu FMUs would run code another FMU already loaded into
+    this process under the same module name (``sim.module_clashes()``,
+    :mod:`wmr_cosim.engine.module_clash`); that is said in a warning.
+    """
+    if isolate or timeout is not None or memory_limit is not None:
+        return run_isolated(sim, timeout=timeout, memory_limit=memory_limit)
+    clashes = sim.module_clashes()
+    if clashes:
+        log.warning(
+            "running this co-simulation in its own process (as with --isolate): %s",
+            clashes[0],
+        )
+        return run_isolated(sim)
+    return sim.run()
+
+
+def _limit_memory(limit: int) -> None:
+    """In the child before it starts: its address space may not grow beyond ``limit`` bytes."""
+    import resource
+
+    resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+
+
+def _supervise(
+    sim: CoSimulation,
+    payload: bytes,
+    root: Path,
+    timeout: float | None,
+    python: str,
+    memory_limit: int | None = None,
+) -> Result:
+    job_file, outcome_file, stack_file = root / "job.pkl", root / "outcome.json", root / "stack.txt"
     child_tmp = root / "tmp"  # the child's TMPDIR: its extraction folders die with root
     child_tmp.mkdir()
     job_file.write_bytes(payload)
@@ -114,7 +172,10 @@ def _supervise(
         str(stack_file),
     ]
     started = time.monotonic()
-    proc = subprocess.Popen(cmd, env=env)
+    limit = None if memory_limit is None else functools.partial(_limit_memory, memory_limit)
+    # its own process group: a timeout ends it with everything it forked, and signals reach
+    # it only through this process (forwarded below), the same way from a terminal or a kill
+    proc = subprocess.Popen(cmd, env=env, preexec_fn=limit, start_new_session=True)
     timed_out = False
     try:
         try:
@@ -122,25 +183,43 @@ def _supervise(
         except subprocess.TimeoutExpired:
             timed_out = True
             _stop(proc, stack_file)
-    except BaseException:  # Ctrl-C (the child got it too and saves its rows) or worse
+    except BaseException as exc:  # SIGINT/SIGTERM (interrupts.py) or worse: stop the child too
+        if proc.poll() is None:
+            with contextlib.suppress(OSError):  # it saves its rows and reports, or hangs
+                proc.send_signal(getattr(exc, "signum", signal.SIGINT))
         try:
-            proc.wait(timeout=2.0)
+            proc.wait(timeout=_STOP_WAIT)
         except subprocess.TimeoutExpired:
             _stop(proc)
+        _kill_group(proc)  # what it forked, if anything is left
         _finish_partial(sim.output_csv)
         raise
     wall = time.monotonic() - started
+    _kill_group(proc)  # anything an FMU forked and left running
 
     outcome = _read_outcome(outcome_file)
     if outcome is not None and not timed_out:
+        rows = root / _ROWS_NAME
         if outcome["status"] == "ok":
-            sim.termination = outcome.get("termination")  # an FMU's request to end, if any
+            rows_read = _read_csv(rows)
+            if rows_read is None:
+                raise WmrCosimError(f"the co-simulation process wrote no rows to {rows}")
+            ended = outcome.get("termination")  # an FMU's request to end, if any
+            if isinstance(ended, dict):
+                from wmr_cosim.engine.master import Termination
+
+                ended = Termination(**ended)
+            sim.termination = ended
             columns = outcome.get("columns", {})
-            return Result(outcome["data"], termination=sim.termination, **columns)
+            return Result(rows_read.data, termination=sim.termination, **columns)
         exc = _rebuild_exception(outcome)
+        if isinstance(exc, WmrCosimError) and memory_limit is not None:
+            exc.append_detail(
+                f"the co-simulation process could map at most {memory_limit / 2**20:g} MiB "
+                "(--memory-limit): an allocation beyond that fails inside it"
+            )
         if isinstance(exc, WmrCosimError):
-            partial = outcome.get("partial")
-            exc.result = Result(partial) if partial is not None else _read_csv(sim.output_csv)
+            exc.result = _read_csv(rows) if outcome.get("partial") else _read_csv(sim.output_csv)
         raise exc
 
     # The child ended without a word: crashed, exited, or was stopped by us.
@@ -157,7 +236,7 @@ def _supervise(
     message = f"the co-simulation process {what} after {wall:.3g} s of wall time"
     if stack:
         message += "; it was in: " + " <- ".join(stack)
-        instance = _instance_in(stack)
+        instance = _instance_in(stack, [spec.name for spec in sim.instances])
         if instance:
             message += f" (code of the FMU extracted for instance '{instance}')"
     csv, rows, t_last = _finish_partial(sim.output_csv)
@@ -186,15 +265,28 @@ def _stop(proc: subprocess.Popen, stack_file: Path | None = None) -> None:
                 if now and now == size:
                     break
                 size = now
-    if proc.poll() is None:
-        proc.kill()
+    _kill_group(proc)
     proc.wait()
 
 
+def _kill_group(proc: subprocess.Popen) -> None:
+    """SIGKILL the child's process group (it leads its own session): it and what it forked."""
+    with contextlib.suppress(OSError):  # all gone already
+        os.killpg(proc.pid, signal.SIGKILL)
+
+
 def _read_outcome(path: Path) -> dict[str, Any] | None:
+    """The child's outcome: JSON (with the rows in a CSV beside it), never pickle.
+
+    The child runs the FMUs' code, so what it writes is untrusted: unpickling it would let an
+    FMU run code in this process. JSON and CSV can only be data.
+    """
     try:
         with path.open("rb") as fh:
-            return pickle.load(fh)
+            outcome = json.loads(fh.read(_OUTCOME_LIMIT))
+        if not isinstance(outcome, dict) or outcome.get("status") not in ("ok", "error"):
+            raise ValueError("not an outcome")
+        return outcome
     except FileNotFoundError:
         return None
     except Exception as exc:  # a half-written or unreadable outcome: treat as no outcome
@@ -202,15 +294,35 @@ def _read_outcome(path: Path) -> dict[str, Any] | None:
         return None
 
 
+def _error_classes() -> dict[str, type[BaseException]]:
+    """The exception classes an outcome may name: ours (any WmrCosimError) and built-ins."""
+    found: dict[str, type[BaseException]] = {"Interrupted": interrupts.Interrupted}
+    pending: list[type[BaseException]] = [WmrCosimError]
+    while pending:
+        cls = pending.pop()
+        found.setdefault(cls.__name__, cls)
+        pending += cls.__subclasses__()
+    for name in dir(builtins):
+        obj = getattr(builtins, name)
+        if isinstance(obj, type) and issubclass(obj, BaseException):
+            found.setdefault(name, obj)
+    return found
+
+
 def _rebuild_exception(outcome: dict[str, Any]) -> BaseException:
-    exc: BaseException | None = None
-    if outcome.get("exception") is not None:
-        try:
-            exc = pickle.loads(outcome["exception"])
-        except Exception:
-            exc = None
-    if exc is None:
-        exc = WmrCosimError(f"{outcome.get('type', 'error')}: {outcome.get('message', '')}")
+    """The child's exception, rebuilt from its class name, message and plain fields."""
+    cls = _error_classes().get(str(outcome.get("type")))
+    message = str(outcome.get("message", ""))
+    exc: BaseException
+    if cls is None:
+        exc = WmrCosimError(f"{outcome.get('type', 'error')}: {message}")
+    else:
+        exc = cls.__new__(cls)
+        BaseException.__init__(exc, message)
+        for key, value in (outcome.get("fields") or {}).items():
+            if isinstance(value, dict) and set(value) == {"path"}:
+                value = Path(value["path"])
+            setattr(exc, key, value)
     if not isinstance(exc, WmrCosimError) and outcome.get("traceback"):
         exc.add_note("in the co-simulation process:\n" + outcome["traceback"].rstrip())
     return exc
@@ -240,11 +352,11 @@ def _parse_stack(path: Path) -> list[str]:
     return [text for _, text in threads[0][:_STACK_FRAMES]] if threads else []
 
 
-def _instance_in(stack: list[str]) -> str | None:
+def _instance_in(stack: list[str], instances: list[str]) -> str | None:
     for frame in stack:
         match = _EXTRACTED.search(frame)
-        if match:
-            return match["instance"]
+        if match and int(match["index"]) < len(instances):
+            return instances[int(match["index"])]
     return None
 
 
@@ -294,14 +406,30 @@ def _read_csv(path: Path | None) -> Result | None:
 
 def _write_outcome(path: Path, outcome: dict[str, Any]) -> None:
     tmp = path.with_name(path.name + ".tmp")
-    with tmp.open("wb") as fh:
-        pickle.dump(outcome, fh)
+    tmp.write_text(json.dumps(outcome, allow_nan=True))
     os.replace(tmp, path)
+
+
+def _plain_fields(exc: BaseException) -> dict[str, Any]:
+    """An exception's attributes that JSON can carry (paths as {"path": ...}); not its rows."""
+    fields: dict[str, Any] = {}
+    for key, value in vars(exc).items():
+        if key == "result" or key.startswith("_"):
+            continue
+        if isinstance(value, Path):
+            value = {"path": str(value)}
+        try:
+            json.dumps(value)
+        except (TypeError, ValueError):
+            continue
+        fields[key] = value
+    return fields
 
 
 def _child_main(argv: list[str]) -> int:
     """``python -m wmr_cosim.engine.isolate JOB OUTCOME STACK``: run the pickled co-simulation."""
     job_file, outcome_file, stack_file = (Path(a) for a in argv)
+    interrupts.install()  # SIGINT/SIGTERM from the parent: stop between steps, keep the rows
     stack_fh = stack_file.open("w")
     faulthandler.enable(file=stack_fh, all_threads=True)  # segfault, abort, ...
     if hasattr(signal, "SIGUSR1"):  # the parent's request before it kills us on a timeout
@@ -311,34 +439,32 @@ def _child_main(argv: list[str]) -> int:
         level=job["log_level"], format="%(name)s: %(levelname)s: %(message)s", stream=sys.stderr
     )
     sim = job["sim"]
+    rows = outcome_file.with_name(_ROWS_NAME)
     try:
         with sim:
             result = sim.run()
     except BaseException as exc:  # report everything, KeyboardInterrupt included
-        try:
-            blob: bytes | None = pickle.dumps(exc)
-            pickle.loads(blob)
-        except Exception:
-            blob = None
         partial = getattr(exc, "result", None)
+        if isinstance(partial, Result):
+            partial.to_csv(rows)
         _write_outcome(
             outcome_file,
             {
                 "status": "error",
-                "partial": partial.data if isinstance(partial, Result) else None,
-                "exception": blob,
+                "partial": isinstance(partial, Result),
                 "type": type(exc).__name__,
-                "message": str(exc),
+                "message": str(exc.args[0]) if len(exc.args) == 1 else str(exc),
+                "fields": _plain_fields(exc),
                 "traceback": "".join(traceback.format_exception(exc)),
             },
         )
         return 2 if isinstance(exc, WmrCosimError) else 1
+    result.to_csv(rows)  # exact: floats as repr
     _write_outcome(
         outcome_file,
         {
             "status": "ok",
-            "data": result.data,
-            "termination": sim.termination,
+            "termination": None if sim.termination is None else asdict(sim.termination),
             "columns": {"units": result.units, "integer_names": sorted(result.integer_names)},
         },
     )

@@ -44,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from wmr_cosim.engine import interrupts, module_clash
 from wmr_cosim.engine.algorithms import (
     Algorithm,
     RunContext,
@@ -51,13 +52,14 @@ from wmr_cosim.engine.algorithms import (
     exchange,
 )
 from wmr_cosim.engine.archive import ArchiveError, safe_extract
+from wmr_cosim.engine.extraction_paths import check_host_path, extraction_folder
 from wmr_cosim.engine.instance import (
     Instance,
     format_time,
     guard_pythonfmu_module,
 )
 from wmr_cosim.engine.instances import make_instance
-from wmr_cosim.engine.model_description import unused_at_run_time
+from wmr_cosim.engine.model_description import is_pythonfmu, unused_at_run_time
 from wmr_cosim.engine.options import FIXED_STEP_ALGORITHMS, FMU_LOGGING
 from wmr_cosim.engine.plan import (
     Connection,
@@ -67,7 +69,7 @@ from wmr_cosim.engine.plan import (
     check_time_grid,
     make_plan,
 )
-from wmr_cosim.engine.results import Recorder, Result, RowWriter
+from wmr_cosim.engine.results import Recorder, Result, ResultsWriteError, RowWriter
 from wmr_cosim.errors import FMULoadError, SetupError, WmrCosimError
 
 __all__ = [
@@ -263,6 +265,19 @@ class CoSimulation:
         algorithm.check(plan)
         return plan, algorithm
 
+    def module_clashes(self) -> list[str]:
+        """Why this co-simulation cannot run in this process (empty: it can).
+
+        A pythonfmu FMU whose module this process already imported from different code would
+        silently run that code (:mod:`wmr_cosim.engine.module_clash`); such a run belongs in
+        a process of its own (:func:`wmr_cosim.engine.isolate.run_isolated`).
+        """
+        return [
+            why
+            for ip in self._plan()[0].instances
+            for why in module_clash.clashes_in_process(ip.name, ip.spec.fmu, ip.modules)
+        ]
+
     # -- running -----------------------------------------------------------------------------
 
     def run(self) -> Result:
@@ -272,6 +287,10 @@ class CoSimulation:
         ``err.result``, and ``output_csv`` (if given) holds them too.
         """
         plan, algorithm = self._plan()
+        for ip in plan.instances:
+            clashes = module_clash.clashes_in_process(ip.name, ip.spec.fmu, ip.modules)
+            if clashes:
+                raise module_clash.ModuleClashError(clashes[0], path=ip.spec.fmu)
         self.termination = None
         columns = {"units": plan.record_units, "integer_names": plan.integer_names}
         recorder = Recorder(plan.record_names, plan.n_rows, **columns)
@@ -280,16 +299,19 @@ class CoSimulation:
         slaves: list[Instance] = []
         writer: RowWriter | None = None
         try:
-            if self.output_csv is not None:
-                writer = RowWriter(self.output_csv, plan.record_names, **columns)
-            self._instantiate(plan, tmp, slaves)  # fills slaves as it goes, for cleanup
-            ctx = self._initialize(plan, slaves, recorder, writer, algorithm)
-            algorithm.run(ctx)
-            t_end = float(recorder.rows[recorder.count - 1, 0])  # earlier if an FMU ended it
-            self.termination = _termination(slaves, t_end)
-            errors = [e for e in (s.shutdown(t_end) for s in slaves) if e is not None]
-            if errors:
-                raise errors[0]
+            with interrupts.deferred():  # never a KeyboardInterrupt inside an FMU's own code
+                if any(is_pythonfmu(ip.md) for ip in plan.instances):
+                    check_host_path(tmp.absolute())  # before any FMU is called: it would crash
+                if self.output_csv is not None:
+                    writer = RowWriter(self.output_csv, plan.record_names, **columns)
+                self._instantiate(plan, tmp, slaves)  # fills slaves as it goes, for cleanup
+                ctx = self._initialize(plan, slaves, recorder, writer, algorithm)
+                algorithm.run(ctx)
+                t_end = float(recorder.rows[recorder.count - 1, 0])  # earlier if an FMU ended it
+                self.termination = _termination(slaves, t_end)
+                errors = [e for e in (s.shutdown(t_end) for s in slaves) if e is not None]
+                if errors:
+                    raise errors[0]
         except BaseException as exc:
             self._abort(slaves, recorder, writer, exc)
             raise
@@ -300,8 +322,15 @@ class CoSimulation:
             if tmp in self._tmpdirs:
                 self._tmpdirs.remove(tmp)
         if writer is not None:
-            writer.write(recorder.rows[writer.rows_written : recorder.count])
-            writer.close()
+            try:
+                writer.write(recorder.rows[writer.rows_written : recorder.count])
+                writer.close()
+            except ResultsWriteError as exc:  # the disk filled up at the very end
+                path, rows = writer.salvage()
+                if path is not None:
+                    exc.append_detail(f"the {rows} complete rows written were kept in {path}")
+                exc.result = recorder.result()
+                raise
         result = recorder.result()
         result.termination = self.termination
         return result
@@ -324,7 +353,11 @@ class CoSimulation:
                 log.warning("while stopping after a failure: %s", error)
         count = recorder.count
         detail = None
-        if writer is not None:
+        if writer is not None and writer.failed:  # the disk is full: keep what reached it
+            path, rows = writer.salvage()
+            if path is not None:
+                detail = f"the {rows} complete rows written before were kept in {path}"
+        elif writer is not None:
             try:
                 if count:
                     writer.write(recorder.rows[writer.rows_written : count])
@@ -335,6 +368,11 @@ class CoSimulation:
                     )
                 else:
                     writer.discard()  # keep an older FILE rather than replace it by a header
+            except ResultsWriteError as write_exc:
+                log.error("could not save partial results: %s", write_exc)
+                path, rows = writer.salvage()
+                if path is not None:
+                    detail = f"the {rows} complete rows written before were kept in {path}"
             except OSError as write_exc:
                 log.error("could not save partial results: %s", write_exc)
         if isinstance(exc, WmrCosimError):
@@ -353,7 +391,7 @@ class CoSimulation:
         for k, ip in enumerate(plan.instances):
             path = ip.spec.fmu.resolve()
             if path not in unzipped:
-                target = tmp / f"{k}_{ip.name}"
+                target = extraction_folder(tmp, k)  # never the instance name (a crash)
                 try:
                     unzipped[path] = safe_extract(path, target, skip=unused_at_run_time)
                 except ArchiveError as exc:
@@ -362,6 +400,7 @@ class CoSimulation:
                     ) from exc
             slave = make_instance(ip, self.base_step, self._duration())
             slaves.append(slave)
+            module_clash.remember(ip.spec.fmu, ip.modules)  # before pythonfmu imports them
             slave.load(unzipped[path], self.fmu_logging)
 
     def _initialize(

@@ -13,6 +13,7 @@ from wmr_cosim.errors import FMULoadError
 # sweep's runs or repeated runs in one session parse each FMU's XML once.
 MODEL_DESCRIPTIONS: dict[tuple[Path, int, int], Any] = {}
 _CACHE_SIZE = 64
+_MODULES: dict[tuple[Path, int, int], dict[str, str]] = {}  # pythonfmu_modules, same keys
 
 
 def unit_of(mv: Any) -> str | None:
@@ -186,6 +187,49 @@ def other_platform_binary(name: str) -> bool:
     )
 
 
+def is_pythonfmu(md: Any) -> bool:
+    """Whether pythonfmu made the FMU (its generation tool says so)."""
+    return str(md.generationTool or "").startswith("PythonFMU")
+
+
+def read_checked_model_description(path: Path) -> tuple[set[str], Any]:
+    """(entry names, model description) of an FMU, after the archive checks.
+
+    The one way an FMU's archive is opened before a run (the master, ``compare --swap``,
+    sweeps): escaping entries, links and zip bombs are refused
+    (:func:`wmr_cosim.engine.archive.check_archive`) before fmpy reads it, and every failure,
+    a file that is not a ZIP included, is an :class:`FMULoadError` naming the path.
+    """
+    import fmpy
+
+    try:
+        names = {info.filename for info in check_archive(path)}
+        md = fmpy.read_model_description(str(path), validate=False)
+    except UnsafeArchiveError as exc:
+        raise FMULoadError(exc.reason, path=path) from exc
+    except ArchiveError as exc:
+        raise FMULoadError(f"cannot read the FMU: {exc.reason}", path=path) from exc
+    except Exception as exc:
+        raise FMULoadError(f"cannot read the FMU: {exc}", path=path) from exc
+    return names, md
+
+
+def pythonfmu_modules(path: Path, md: Any) -> dict[str, str]:
+    """The modules a pythonfmu FMU imports into the process -> digest of their code (cached).
+
+    See :mod:`wmr_cosim.engine.module_clash`; empty for other FMUs.
+    """
+    from wmr_cosim.engine.module_clash import fmu_modules
+
+    stat = path.stat()
+    key = (path.resolve(), stat.st_mtime_ns, stat.st_size)
+    if key not in _MODULES:
+        if len(_MODULES) >= _CACHE_SIZE:
+            _MODULES.pop(next(iter(_MODULES)))
+        _MODULES[key] = fmu_modules(path, md.generationTool)
+    return _MODULES[key]
+
+
 def unused_at_run_time(name: str) -> bool:
     """An FMU entry a run never reads: another platform's binary, the sources, documentation.
 
@@ -219,16 +263,8 @@ def read_model_description(path: Path, instance: str, interface: str | None = No
     if key in MODEL_DESCRIPTIONS:
         md, names = MODEL_DESCRIPTIONS[key]
     else:
-        try:
-            # untrusted archive: refuse escaping entries, links and zip bombs before reading it
-            names = frozenset(info.filename for info in check_archive(path))
-            md = fmpy.read_model_description(str(path), validate=False)
-        except UnsafeArchiveError as exc:
-            raise FMULoadError(exc.reason, path=path) from exc
-        except ArchiveError as exc:
-            raise FMULoadError(f"cannot read the FMU: {exc.reason}", path=path) from exc
-        except Exception as exc:
-            raise FMULoadError(f"cannot read the FMU: {exc}", path=path) from exc
+        entries, md = read_checked_model_description(path)  # the archive checks first
+        names = frozenset(entries)
         if md.fmiVersion != "2.0" and not is_fmi3(md):
             raise FMULoadError(
                 f"FMI version {md.fmiVersion} is not supported; the master runs FMI 2.0 and 3.0",

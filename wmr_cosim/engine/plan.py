@@ -17,11 +17,12 @@ from typing import Any
 
 import numpy as np
 
-from wmr_cosim.engine import graph
+from wmr_cosim.engine import graph, module_clash
 from wmr_cosim.engine.model_description import (
     element_count,
     element_names,
     is_fmi3,
+    pythonfmu_modules,
     read_model_description,
     resolve_interface,
     storage,
@@ -49,6 +50,8 @@ class InstanceSpec:
     ``"model-exchange"`` (None: co-simulation where the FMU has it, else model exchange);
     ``solver`` integrates a model-exchange instance (None: the defaults of
     :class:`~wmr_cosim.engine.solver_options.SolverSettings`).
+    ``unconnected_inputs`` names the inputs left unfed on purpose: they keep their start
+    values. Any other input that no connection or source feeds is an error.
     """
 
     name: str
@@ -57,9 +60,11 @@ class InstanceSpec:
     parameters: dict[str, Any] = field(default_factory=dict)
     interface: str | None = None
     solver: SolverSettings | None = None
+    unconnected_inputs: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         self.fmu = Path(self.fmu)
+        self.unconnected_inputs = tuple(self.unconnected_inputs)
 
 
 @dataclass
@@ -130,6 +135,8 @@ class InstancePlan:
     interface: str = "co-simulation"  # or "model-exchange"
     fmi3: bool = False
     connected: frozenset[str] = frozenset()  # its outputs that feed other inputs
+    # pythonfmu FMUs: the modules the FMU imports into the process -> digest of their code
+    modules: dict[str, str] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
@@ -169,6 +176,42 @@ class Plan:
         """Rows a run records: the first, one every ``record_every`` steps, and the last."""
         return (
             self.n_steps // self.record_every + 1 + (1 if self.n_steps % self.record_every else 0)
+        )
+
+
+def unfed_inputs(plans: Mapping[str, InstancePlan], fed: Mapping[str, str]) -> list[str]:
+    """``"instance.input"`` of every input that no connection or source feeds."""
+    return [
+        f"{ip.name}.{v.name}"
+        for ip in plans.values()
+        for v in ip.md.modelVariables
+        if v.causality == "input" and f"{ip.name}.{v.name}" not in fed
+    ]
+
+
+def _check_every_input_fed(plans: Mapping[str, InstancePlan], fed: Mapping[str, str]) -> None:
+    """An input fed by nothing runs on its start value unnoticed: only when said so."""
+    for ip in plans.values():
+        for name in ip.spec.unconnected_inputs:
+            v = ip.variables.get(name)
+            where = f"instance '{ip.name}': unconnected_inputs lists '{name}'"
+            if v is None or v.causality != "input":
+                what = "no such variable" if v is None else f"its causality is {v.causality}"
+                raise ConnectionSpecError(f"{where}, but {what}; it names inputs")
+            if f"{ip.name}.{name}" in fed:
+                raise ConnectionSpecError(
+                    f"{where}, but {fed[f'{ip.name}.{name}']} feeds it; remove one of the two"
+                )
+    missing = [
+        name
+        for name in unfed_inputs(plans, fed)
+        if name.split(".", 1)[1] not in plans[name.split(".", 1)[0]].spec.unconnected_inputs
+    ]
+    if missing:
+        raise ConnectionSpecError(
+            f"input{'s' if len(missing) > 1 else ''} fed by nothing: {', '.join(missing)}; "
+            "connect each to an output, drive it with a source, or list it in its instance's "
+            "unconnected_inputs to keep its start value (docs/scenarios.md)"
         )
 
 
@@ -217,6 +260,12 @@ def make_plan(
         )
     for ip in plans.values():
         _plan_parameters(ip)
+        ip.modules = pythonfmu_modules(ip.spec.fmu, ip.md)
+    clashes = module_clash.clashes_between(
+        (ip.name, ip.spec.fmu, ip.modules) for ip in plans.values()
+    )
+    if clashes:
+        raise module_clash.ModuleClashError(clashes[0][1], path=clashes[0][0])
 
     # Connections and sources: resolve, type-check, and collect what each instance reads.
     fed: dict[str, str] = {}
@@ -246,6 +295,8 @@ def make_plan(
             raise ConnectionSpecError(f"{what}: expected a callable t -> float, got {source!r}")
         _mark_fed(fed, target, what)
         pending_feeds.append((dst_ip, dst, None, source))
+
+    _check_every_input_fed(plans, fed)
 
     feedthrough = {n: ip.feedthrough for n, ip in plans.items()}
     loop = graph.find_algebraic_loop(edges, feedthrough)

@@ -433,6 +433,7 @@ def simulate(
     timeout: float | None = None,
     fmu_dir: str | Path | None = None,
     real_time: float | None = None,
+    memory_limit: int | None = None,
 ) -> SimulationResult:
     """Run a scenario (co-simulation of its FMUs, or the monolithic reference).
 
@@ -470,6 +471,8 @@ def simulate(
         real_time: pace the co-simulation against the wall clock at this many simulated
             seconds per wall-clock second (1.0: real time; None: as fast as possible); a
             warning says when it falls behind. Fixed-step algorithms only.
+        memory_limit: the most memory the child process may map [bytes] (its address
+            space, ``RLIMIT_AS``); implies ``isolate``. An FMU that needs more fails there.
 
     Returns:
         A :class:`SimulationResult`: the recorded rows and the scenario as run; its
@@ -499,7 +502,7 @@ def simulate(
     )
     fmu_dir = Path(fmu_dir) if fmu_dir is not None else None
     started = _time.perf_counter()
-    if monolithic and (isolate or timeout is not None):
+    if monolithic and (isolate or timeout is not None or memory_limit is not None):
         raise ScenarioError(
             "the monolithic reference runs in this process; isolate and timeout apply to "
             "co-simulations only",
@@ -527,12 +530,11 @@ def simulate(
         )
         try:
             with sim:
-                if isolate or timeout is not None:
-                    from wmr_cosim.engine.isolate import run_isolated
+                from wmr_cosim.engine.isolate import run_here_or_isolated
 
-                    raw = run_isolated(sim, timeout=timeout)
-                else:
-                    raw = sim.run()
+                raw = run_here_or_isolated(
+                    sim, isolate=isolate, timeout=timeout, memory_limit=memory_limit
+                )
         except WmrCosimError as err:
             if err.result is not None and not isinstance(err.result, SimulationResult):
                 err.result = SimulationResult(

@@ -40,6 +40,8 @@ class InstanceConfig:
     interface: str | None = None
     # the integrator of a model-exchange instance (None: the engine's defaults)
     solver: SolverSettings | None = None
+    # inputs (scenario names) left unfed on purpose: they keep their start values
+    unconnected_inputs: list[str] = field(default_factory=list)
 
     @property
     def component(self) -> str | None:
@@ -198,6 +200,7 @@ class Scenario:
                 parameters={i.ports.get(k, k): v for k, v in i.parameters.items()},
                 interface=i.interface,
                 solver=i.solver,
+                unconnected_inputs=tuple(i.ports.get(k, k) for k in i.unconnected_inputs),
             )
             for i in self.instances.values()
         ]

@@ -7,12 +7,13 @@ Loading checks every field (unknown fields, wrong types, impossible values) and 
 from __future__ import annotations
 
 import math
-import tomllib
+import re
 from collections.abc import Mapping
 from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
+from wmr_cosim.engine.input_files import read_toml
 from wmr_cosim.engine.options import (
     ALGORITHMS,
     ESTIMATORS,
@@ -54,6 +55,7 @@ _INSTANCE_KEYS = {
     "fmi_version": str,
     "interface": str,
     "solver": dict,
+    "unconnected_inputs": list,
 }
 _TOP_KEYS = {"scenario", "instances", "connections", "sources", "record", "plots"}
 _RECORD_KEYS = {"variables": list}
@@ -239,10 +241,26 @@ def parse_scenario(data: dict[str, Any], path: Path | None = None) -> Scenario:
                 f"{where}: 'edition' and 'fmi_version' choose a build of one of our components "
                 f"({', '.join(COMPONENT_NAMES)}); {fmu!r} is a path to an FMU file"
             )
+        unconnected = _check_type(
+            table.get("unconnected_inputs", []), list, f"{where}.unconnected_inputs"
+        )
+        for k, item in enumerate(unconnected):
+            _check_type(item, str, f"{where}.unconnected_inputs[{k}]")
+        if len(set(unconnected)) != len(unconnected):
+            raise ScenarioError(f"{where}.unconnected_inputs: an input is listed twice")
         interface = parse_interface(table.get("interface"), where)
         solver = parse_solver(table.get("solver"), interface, where)
         instances[name] = InstanceConfig(
-            name, fmu, multiple, dict(params), ports, edition, fmi_version, interface, solver
+            name,
+            fmu,
+            multiple,
+            dict(params),
+            ports,
+            edition,
+            fmi_version,
+            interface,
+            solver,
+            list(unconnected),
         )
 
     # a table "instance.input" = "instance.output" (each input fed once by construction), or a
@@ -309,7 +327,7 @@ def parse_scenario(data: dict[str, Any], path: Path | None = None) -> Scenario:
 
     return Scenario(
         path=path,
-        name=values.get("name", path.stem if path else "scenario"),
+        name=safe_file_name(values.get("name", path.stem if path else "scenario"), "scenario"),
         description=values.get("description", ""),
         instances=instances,
         connections=connections,
@@ -326,18 +344,24 @@ def parse_scenario(data: dict[str, Any], path: Path | None = None) -> Scenario:
     )
 
 
+_MAX_NAME = 100  # characters of a scenario name kept in file names (folders, plots, SSP)
+
+
+def safe_file_name(text: str, fallback: str) -> str:
+    """``text`` as a plain file name: the results folder and plots are named after it.
+
+    Anything but ASCII letters, digits, ``_ . -`` becomes ``_`` (so ``../../x`` or ``/abs``
+    cannot put results outside ``results/``), leading dots go, and at most 100 characters
+    are kept (a 300-character name made paths longer than the file system allows).
+    """
+    name = re.sub(r"[^A-Za-z0-9_.-]", "_", text).lstrip(".")[:_MAX_NAME]
+    return name or fallback
+
+
 def load_scenario(path: str | Path) -> Scenario:
     """Read and check a TOML scenario file."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as err:
-        raise ScenarioError(f"{path}: cannot read scenario file ({err.strerror})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise ScenarioError(f"{path}: TOML syntax error: {err}") from None
-    return parse_scenario(data, path)
+    return parse_scenario(read_toml(path, "scenario file"), path)
 
 
 def parse_override(text: str) -> tuple[str, float | int | bool | str]:

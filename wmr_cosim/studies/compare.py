@@ -53,7 +53,7 @@ from typing import Any
 import numpy as np
 
 from wmr_cosim.engine.results import Result
-from wmr_cosim.errors import FMUError, ScenarioError
+from wmr_cosim.errors import FMUError, FMULoadError, ScenarioError
 from wmr_cosim.robot.metrics import METRICS, path_metrics
 from wmr_cosim.robot.roles import PAPER_NAMES, Roles
 from wmr_cosim.scenario import COMPONENT_NAMES, Scenario
@@ -304,9 +304,8 @@ def parse_swap(text: str, instances: Sequence[str] | None = None) -> tuple[str, 
 
 def _variables_of(fmu: str, scenario: Scenario, fmu_dir: Path | None) -> set[str]:
     """Names of the variables of an FMU (a component, built if stale, or a file)."""
-    import fmpy
-
     from wmr_cosim import build
+    from wmr_cosim.engine.model_description import read_checked_model_description
 
     if fmu in COMPONENT_NAMES:
         build.build([fmu], fmu_dir, log=None, editions=[build.PRIMARY_EDITION])
@@ -315,7 +314,9 @@ def _variables_of(fmu: str, scenario: Scenario, fmu_dir: Path | None) -> set[str
         path = Path(fmu).expanduser()
         if not path.is_absolute() and scenario.path is not None:
             path = scenario.path.parent / path
-    md = fmpy.read_model_description(str(path))
+    if not path.is_file():
+        raise FMULoadError("FMU not found", path=path)
+    _names, md = read_checked_model_description(path)
     return {v.name for v in md.modelVariables}
 
 

@@ -147,9 +147,18 @@ def design_gains(
         raise DesignError(f"--k {k!r}: the path pole must be a positive number [1/s]")
     if not (math.isfinite(separation) and separation > 1.0):
         raise DesignError(f"--separation {separation!r}: must be a number > 1")
-    path = path_model.PathGains.triple_pole(k)
-    kv = separation * path.kp
-    ka = max(m.ka_for(separation * kv) for m in motor_models(p))
+    try:
+        path = path_model.PathGains.triple_pole(k)
+        kv = separation * path.kp
+        ka = max(m.ka_for(separation * kv) for m in motor_models(p))
+        finite = all(math.isfinite(g) for g in (path.kp, path.k1, path.k0, kv, ka))
+    except OverflowError:  # k**3 of a huge k
+        finite = False
+    if not finite:
+        raise DesignError(
+            f"k = {k!r}, N = {separation!r}: the gains overflow the float range (k0 = k^3, "
+            "ka grows with N^2 k); choose a smaller k or N"
+        )
     if ka <= 0.0:
         raise DesignError(f"k = {k!r}, N = {separation!r}: no positive ka reaches N kv")
     return Gains(kp=path.kp, k1=path.k1, k0=path.k0, kv=kv, ka=ka, k=k)

@@ -12,7 +12,7 @@ import zipfile
 from pathlib import Path
 
 from wmr_cosim.errors import ScenarioError
-from wmr_cosim.scenario.ssp.schema import MAX_UNPACKED_BYTES, SSD_NAME
+from wmr_cosim.scenario.ssp.schema import SSD_NAME, open_checked_ssp, read_xml_member
 
 
 def _unsafe_reason(name: str, info: zipfile.ZipInfo | None = None) -> str | None:
@@ -42,26 +42,9 @@ class Package:
             self.root = path.parent
             self.ssd_name = path.name
             return
-        try:
-            self.zip = zipfile.ZipFile(path)
-        except (OSError, zipfile.BadZipFile) as err:
-            raise ScenarioError(f"cannot open the SSP archive: {err}", file=path) from None
-        total = 0
-        for info in self.zip.infolist():
-            reason = _unsafe_reason(info.filename, info)
-            if reason:
-                raise ScenarioError(
-                    f"unsafe archive entry {info.filename!r} ({reason}): it would be written "
-                    "outside the extraction folder; the archive is refused",
-                    file=path,
-                )
-            total += info.file_size
-        if total > MAX_UNPACKED_BYTES:
-            raise ScenarioError(
-                f"the archive unpacks to {total} bytes, more than the limit of "
-                f"{MAX_UNPACKED_BYTES}",
-                file=path,
-            )
+        # the checks every archive gets, FMUs too: escaping names, links, duplicates (a
+        # second SystemStructure.ssd would win), zip bombs
+        self.zip = open_checked_ssp(path)
         self.members = {
             posixpath.normpath(info.filename.replace("\\", "/")): info
             for info in self.zip.infolist()
@@ -106,8 +89,9 @@ class Package:
         return (self.root / name).is_file()
 
     def read(self, name: str) -> bytes:
+        """An XML file of the package (SSD, SSV, SSM), whole: at most MAX_XML_BYTES."""
         if self.zip is not None:
-            return self.zip.read(self.members[name])
+            return read_xml_member(self.zip, self.members[name], self.path)
         return (self.root / name).read_bytes()
 
     def extract(self, name: str, dest: Path) -> Path:
@@ -139,6 +123,12 @@ EXTRACTED_FOLDERS: list[Path] = []
 
 
 @atexit.register
-def _remove_extracted() -> None:
+def remove_extracted() -> None:
+    """Remove the folders the SSP loader extracted FMUs to in this process.
+
+    Registered with :mod:`atexit`; a process that ends with ``os._exit`` (the CLI, to skip
+    pythonfmu's unload hooks) skips ``atexit`` and calls this first
+    (:func:`wmr_cosim.api.end_process`): each ``run`` or ``info`` of an SSP left ~700 kB.
+    """
     while EXTRACTED_FOLDERS:
         shutil.rmtree(EXTRACTED_FOLDERS.pop(), ignore_errors=True)

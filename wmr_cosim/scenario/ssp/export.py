@@ -490,7 +490,9 @@ def export_ssp(
             attrib["component"] = component
         if spec.solver is not None:
             attrib["solver"] = json.dumps(solver_table(spec.solver))
-        etree.SubElement(wmr, f"{{{WMR_NS}}}Instance", attrib)
+        element = etree.SubElement(wmr, f"{{{WMR_NS}}}Instance", attrib)
+        for name in spec.unconnected_inputs:  # fed by nothing on purpose (FMU names)
+            etree.SubElement(element, f"{{{WMR_NS}}}Unconnected", {"input": name})
     for name in sim.record or []:
         etree.SubElement(wmr, f"{{{WMR_NS}}}Record", {"variable": name})
     for kind in scenario.plots:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import re
 import shutil
 import tempfile
 from collections.abc import Mapping
@@ -36,7 +35,7 @@ from wmr_cosim.scenario.ssp.schema import (
     schema_errors,
 )
 from wmr_cosim.scenario.ssp.types import IMPLEMENTATIONS, ssp_type
-from wmr_cosim.scenario.toml import parse_scenario
+from wmr_cosim.scenario.toml import parse_scenario, safe_file_name
 
 
 @dataclass
@@ -661,8 +660,12 @@ class _Loader:
 
         multiples = {}
         solvers: dict[str, Any] = {}
+        unconnected: dict[str, list[str]] = {}
         if wmr is not None:
             for inst in wmr.findall(f"{{{WMR_NS}}}Instance", NS):
+                unconnected[inst.get("name")] = [
+                    u.get("input", "") for u in inst.findall(f"{{{WMR_NS}}}Unconnected")
+                ]
                 if inst.get("solver"):
                     where = f"wmr-cosim annotation, instance {inst.get('name')} solver"
                     try:
@@ -697,11 +700,29 @@ class _Loader:
                 instances[comp.instance]["interface"] = interface
             if comp.instance in solvers:
                 instances[comp.instance]["solver"] = solvers[comp.instance]
+            if wmr is None:  # a foreign SSP: its format says unconnected inputs keep their starts
+                targets = {t for _s, t in connections}
+                unconnected[comp.instance] = [
+                    v.name
+                    for v in comp.md.modelVariables
+                    if v.causality == "input" and f"{comp.instance}.{v.name}" not in targets
+                ]
+                if unconnected[comp.instance]:
+                    log.warning(
+                        "%s: component %s: inputs %s are connected to nothing and keep their "
+                        "start values (SSP 1.0; a TOML scenario must list them in "
+                        "unconnected_inputs)",
+                        self.path,
+                        comp.instance,
+                        ", ".join(unconnected[comp.instance]),
+                    )
+            if unconnected.get(comp.instance):
+                instances[comp.instance]["unconnected_inputs"] = unconnected[comp.instance]
 
         name = (wmr.get("name") if wmr is not None else None) or root.get("name") or "ssp"
         head: dict[str, Any] = {
             # the name becomes an output folder: keep it a plain file name
-            "name": re.sub(r"[^A-Za-z0-9_.-]", "_", name).lstrip(".") or "ssp",
+            "name": safe_file_name(name, "ssp"),
             "description": (wmr.get("description") if wmr is not None else None)
             or top.element.get("description")
             or "",

@@ -71,12 +71,16 @@ class _Resolver:
         return self._identity[path]
 
     def _variables(self, path: Path) -> dict[str, Any]:
-        import fmpy
+        from wmr_cosim.engine.model_description import read_checked_model_description
 
         if path not in self._md:
-            md = fmpy.read_model_description(str(path), validate=False)
+            _names, md = read_checked_model_description(path)
             self._md[path] = {v.name: v for v in md.modelVariables}
         return self._md[path]
+
+    def variable(self, path: Path, name: str) -> Any:
+        """An FMU's variable by name (None: it has none of that name)."""
+        return self._variables(path).get(name)
 
     def variables(self, path: Path) -> set[str]:
         """The names of an FMU's variables."""
@@ -175,6 +179,7 @@ def plan_runs(
             _check_combination(sweep, resolver, choices, prepared[combo][0], paths)
         choice_params, notes = prepared[combo]
         values = _applied_values(sweep, resolver, raw, choice_params, paths)
+        _check_value_types(sweep, resolver, values, paths)
         scenario, error = None, None
         try:  # a value the scenario refuses (e.g. a base step off the time grid): this run fails
             scenario = _run_scenario(base, values, choices, choice_params)
@@ -190,6 +195,41 @@ def plan_runs(
         run_id = hashlib.sha256(blob).hexdigest()[:12]
         runs.append(RunSpec(index, run_id, sample, values, scenario, error, paths, notes))
     return runs
+
+
+def _fits(value: Any, fmi_type: str) -> bool:
+    """Whether a sweep value can be set on an FMI variable of this type."""
+    number = isinstance(value, int | float) and not isinstance(value, bool)
+    if fmi_type == "Real":
+        return number
+    if fmi_type in ("Integer", "Enumeration"):
+        return number and float(value).is_integer()
+    if fmi_type == "Boolean":
+        return isinstance(value, bool)
+    return isinstance(value, str)  # String
+
+
+def _check_value_types(
+    sweep: Sweep, resolver: _Resolver, values: Mapping[str, Any], paths: Mapping[str, Path]
+) -> None:
+    """Refuse, when the sweep is planned, a value the FMU's variable cannot take (a string for
+    a Real): otherwise every such run would be recorded as failed and the sweep exit 0."""
+    for key, value in values.items():
+        kind, target = classify(key, sweep.base, sweep.path, key)
+        if kind != "parameter":
+            continue
+        inst, _, var = target.partition(".")
+        name = sweep.base.instances[inst].ports.get(var, var)
+        variable = resolver.variable(paths[inst], name)
+        if variable is not None and not _fits(value, variable.type):
+            table = "grid" if key in sweep.grid else "random"
+            raise ScenarioError(
+                f"{value!r} cannot be set on {target}, "
+                f"{'an' if variable.type[0] in 'AEIOU' else 'a'} {variable.type} variable of "
+                f"{paths[inst].name}",
+                file=sweep.path,
+                field=field_name(table, key),
+            )
 
 
 def _choice_parameters(

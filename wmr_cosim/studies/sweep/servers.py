@@ -41,6 +41,11 @@ def _recv(fh: IO[bytes]) -> Any:
     return pickle.loads(body)
 
 
+# A run server's answer when the run's FMUs clash with modules it has loaded: the server ends
+# and the parent runs the task in a new one (wmr_cosim/engine/module_clash.py).
+_FRESH_PROCESS = "fresh_process"
+
+
 def _watch_parent(parent: int) -> None:
     # a server stuck in a hanging FMU never reads its pipe again: leave when the parent is gone
     while True:
@@ -76,7 +81,12 @@ def serve() -> None:
             sys.stderr.flush()
             os._exit(0)
         print(f"--- run {task['index']} ({task['run_id']})", file=sys.stderr, flush=True)
-        _send(answers, _execute(task))
+        reply = _execute(task)
+        _send(answers, reply)
+        if reply["status"] == _FRESH_PROCESS:  # the parent starts a new server for this run
+            answers.close()
+            sys.stderr.flush()
+            os._exit(0)
 
 
 def _execute(task: dict[str, Any]) -> dict[str, Any]:
@@ -92,6 +102,10 @@ def _execute(task: dict[str, Any]) -> dict[str, Any]:
         scenario = task["scenario"]
         runnable = with_fmus(scenario, task["fmus"])
         with runnable.cosimulation(rebuild=False, fmu_logging=task["fmu_logging"]) as sim:
+            clashes = sim.module_clashes()
+            if clashes:  # an earlier run loaded another build of a module (module_clash.py)
+                print(f"needs a fresh process: {clashes[0]}", file=sys.stderr, flush=True)
+                return {"status": _FRESH_PROCESS, "error": clashes[0], "wall_time": 0.0}
             result = sim.run()
         # from the scenario as written: the eq. (12) metric needs to know our path controller
         reply["metrics"] = variant_metrics(result, scenario, Roles(**task["roles"]))
@@ -130,6 +144,8 @@ class Server:
                 stdin=subprocess.PIPE,
                 stdout=subprocess.PIPE,
                 stderr=log_fh,
+                # its own process group: a kill (timeout, abort) ends what an FMU forked too
+                start_new_session=True,
             )
         timer = threading.Timer(SERVER_START_TIMEOUT, self.kill)
         timer.daemon = True
@@ -183,6 +199,14 @@ class Server:
         if reply is not None:
             if self._expired:  # answered just as the timer fired: it is being killed anyway
                 self.kill()
+            elif reply.get("status") == _FRESH_PROCESS:
+                # this server loaded another build of one of the run's pythonfmu modules: it
+                # has ended; run the task once more in a new server (a fresh interpreter)
+                self.proc.wait()
+                self.proc = None
+                if not task.get("fresh"):
+                    return self.run({**task, "fresh": True}, timeout)
+                reply = {**reply, "status": "error"}  # cannot happen in a fresh process
             return reply
         if self._aborted:  # killed by abort(): not a crash of the run
             self.proc = None
@@ -230,11 +254,11 @@ class Server:
         self.kill()
 
     def kill(self) -> None:
-        """Kill the server process (ours, by its handle) if it runs."""
+        """Kill the server's process group (ours: it leads its own session), forks included."""
         proc = self.proc
-        if proc is not None and proc.poll() is None:
-            with contextlib.suppress(OSError):  # it ended meanwhile
-                proc.kill()
+        if proc is not None:
+            with contextlib.suppress(OSError):  # all of it ended meanwhile
+                os.killpg(proc.pid, signal.SIGKILL)
 
     def close(self) -> None:
         """Let the server finish (end of its input), kill it if it does not."""

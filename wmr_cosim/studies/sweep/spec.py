@@ -6,12 +6,12 @@ import dataclasses
 import json
 import logging
 import math
-import tomllib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from wmr_cosim.engine.input_files import read_toml
 from wmr_cosim.errors import ScenarioError
 from wmr_cosim.robot.roles import loop_roles
 
@@ -35,6 +35,7 @@ DISTRIBUTIONS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
 
 
 STATUSES = ("ok", "error", "timeout", "crashed")
+MAX_RUNS = 1_000_000  # runs one sweep may plan (grid points x samples)
 
 
 #: [scenario] fields a sweep may set or vary -> keyword of wmr_cosim.api.configure
@@ -361,6 +362,26 @@ def _check_relative(kind: str, target: str, relative: bool, file: Path, where: s
         raise ScenarioError("relative = true needs a numeric quantity", file=file, field=where)
 
 
+def _check_draw_range(dist: str, args: Mapping[str, float], file: Path, where: str) -> None:
+    """Refuse a distribution whose draws overflow the float range (NumPy would raise)."""
+    try:
+        if dist == "uniform":
+            span = args["high"] - args["low"]
+        elif dist == "normal":
+            span = abs(args["mean"]) + 40.0 * args["std"]
+        else:  # lognormal: median e^(sigma z), |z| < 40 for any practical draw
+            span = args["median"] * math.exp(40.0 * args["sigma"])
+    except OverflowError:
+        span = math.inf
+    if not math.isfinite(span):
+        raise ScenarioError(
+            f"the {dist} distribution's draws would overflow the float range ({dict(args)}); "
+            "use bounds of a physical size",
+            file=file,
+            field=where,
+        )
+
+
 def _parse_random(raw: dict, base: Scenario, file: Path) -> dict[str, RandomSpec]:
     specs = {}
     for key, spec in raw.items():
@@ -439,6 +460,7 @@ def _parse_random(raw: dict, base: Scenario, file: Path) -> dict[str, RandomSpec
                     file=file,
                     field=where,
                 )
+            _check_draw_range(dist, args, file, where)
         specs[key] = RandomSpec(dist, args, relative)
     return specs
 
@@ -479,12 +501,7 @@ def load_sweep(path: str | Path) -> Sweep:
     from wmr_cosim.studies.compare import COLUMNS as METRICS  # the metrics of `wmr-cosim compare`
 
     file = Path(path)
-    try:
-        data = tomllib.loads(file.read_text(encoding="utf-8"))
-    except OSError as err:
-        raise ScenarioError(f"cannot read the sweep file ({err.strerror})", file=file) from None
-    except tomllib.TOMLDecodeError as err:
-        raise ScenarioError(f"TOML syntax error: {err}", file=file) from None
+    data = read_toml(file, "the sweep file")
     for key in data:
         if key not in _TOP_KEYS:
             raise ScenarioError(
@@ -630,6 +647,13 @@ def load_sweep(path: str | Path) -> Sweep:
         keep_worst=keep_worst,
         plots=plots,
     )
+    if sweep.n_runs > MAX_RUNS:  # every run is planned (values, id) before one starts
+        raise ScenarioError(
+            f"the sweep has {sweep.n_runs} runs, more than the limit of {MAX_RUNS}: each run "
+            "is planned, hashed and listed before any starts; split it into smaller sweeps",
+            file=file,
+            field="sweep.samples" if mode == "random" else "grid",
+        )
     for i in sweep.keep_results:
         if i >= sweep.n_runs:
             raise ScenarioError(
