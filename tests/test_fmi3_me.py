@@ -78,12 +78,14 @@ def column(result, name: str) -> np.ndarray:
 
 def test_fmi3_cs_types_and_arrays_give_fmpy_rows(fmus):
     values = {"u": 0.75, "k": 2.0, "n": 4, "flip": True, "label": "abc", "w": [1.0, 0.25, -2.0]}
-    ref = fmpy.simulate_fmu(
-        str(fmus["Tst3Types"]), stop_time=1.0, output_interval=0.05, start_values=values
-    )
+    # ours first: the FMU's module is then imported from the master's own extraction (fmpy's
+    # folder is gone after its run, and the master refuses a module it cannot compare)
     res = CoSimulation(
         [InstanceSpec("t", fmus["Tst3Types"], parameters=values)], [], stop_time=1.0, base_step=0.05
     ).run()
+    ref = fmpy.simulate_fmu(
+        str(fmus["Tst3Types"]), stop_time=1.0, output_interval=0.05, start_values=values
+    )
     assert res.names == [
         "time", "t.x", "t.y", "t.a[1]", "t.a[2]", "t.a[3]", "t.count", "t.positive",
     ]  # fmt: skip
@@ -144,6 +146,12 @@ def test_fmi3_float32_and_integer_widths_give_fmpy_rows_and_connect(fmus):
 
 
 def test_fmi3_me_bouncing_ball_gives_fmpy_rows_and_bounces(fmus):
+    res = CoSimulation(  # ours first, as in the test above
+        [InstanceSpec("ball", fmus["Tst3Ball"], interface="model-exchange")],
+        [],
+        stop_time=2.0,
+        base_step=0.01,
+    ).run()
     ref = fmpy.simulate_fmu(
         str(fmus["Tst3Ball"]),
         fmi_type="ModelExchange",
@@ -151,12 +159,6 @@ def test_fmi3_me_bouncing_ball_gives_fmpy_rows_and_bounces(fmus):
         output_interval=0.01,
         record_events=False,
     )
-    res = CoSimulation(
-        [InstanceSpec("ball", fmus["Tst3Ball"], interface="model-exchange")],
-        [],
-        stop_time=2.0,
-        base_step=0.01,
-    ).run()
     assert len(column(res, "ball.h")) == len(ref) == 201
     np.testing.assert_allclose(column(res, "ball.h"), ref["h"], rtol=0, atol=1e-9)
     np.testing.assert_allclose(column(res, "ball.v"), ref["v"], rtol=0, atol=1e-9)
@@ -229,8 +231,12 @@ def test_mixed_fmi2_and_fmi3_system_follows_the_analytic_recursion(fmus, algorit
     res = CoSimulation(
         [
             InstanceSpec("integ", fmus["tst_integrator"]),  # FMI 2.0: x' = u, u = 1
-            InstanceSpec("t3", fmus["Tst3Types"], parameters={"gain": 3.0}),  # FMI 3.0
-            InstanceSpec("t3b", fmus["Tst3Types"], parameters={"n": 2}),  # FMI 3.0, arrays in
+            InstanceSpec(  # FMI 3.0
+                "t3", fmus["Tst3Types"], parameters={"gain": 3.0}, unconnected_inputs=("w",)
+            ),
+            InstanceSpec(  # FMI 3.0, arrays in
+                "t3b", fmus["Tst3Types"], parameters={"n": 2}, unconnected_inputs=("u",)
+            ),
             InstanceSpec("gain", fmus["tst_gain"], parameters={"k": 0.5}),  # FMI 2.0
         ],
         [
@@ -405,7 +411,7 @@ def test_adaptive_master_rolls_back_an_me_instance_and_stays_on_the_solution(fmu
     # a loop of an FMI 3.0 CS integrator and the FMI 2.0 ME oscillator: x3' = x, u = x3
     sim = AdaptiveCoSimulation(
         [
-            InstanceSpec("t3", fmus["Tst3Types"]),
+            InstanceSpec("t3", fmus["Tst3Types"], unconnected_inputs=("w",)),
             InstanceSpec(
                 "osc",
                 fmus["Tst2Oscillator"],
@@ -440,7 +446,7 @@ def test_isolated_run_of_fmi3_cs_and_me_instances_gives_the_same_rows(fmus):
         return CoSimulation(
             [
                 InstanceSpec("ball", fmus["Tst3Ball"], interface="model-exchange"),
-                InstanceSpec("t", fmus["Tst3Types"]),
+                InstanceSpec("t", fmus["Tst3Types"], unconnected_inputs=("w",)),
             ],
             [Connection("ball.h", "t.u")],
             stop_time=1.0,
@@ -478,6 +484,7 @@ max_step = 0.02
 [instances.t]
 fmu = "{fmus["Tst3Types"]}"
 parameters = {{ n = 5, label = "x", flip = true }}
+unconnected_inputs = ["w"]
 
 [instances.integ]
 fmu = "{fmus["tst_integrator"]}"
@@ -515,8 +522,10 @@ base_step = 0.1
 
 [instances.a]
 fmu = "{fmus["Tst3Types"]}"
+unconnected_inputs = ["u", "w"]
 [instances.b]
 fmu = "{fmus["Tst3Types"]}"
+unconnected_inputs = ["u"]
 
 [connections]
 "b.w" = "a.a"
@@ -554,8 +563,18 @@ def test_recorded_only_fmi3_outputs_are_current_in_every_row(fmus, step_multiple
     # for a slow instance, at each of its points): the rows must still hold current values
     res = CoSimulation(
         [
-            InstanceSpec("a", fmus["Tst3Typed"], parameters={"u": 1.0, "f": 0.5}),
-            InstanceSpec("b", fmus["Tst3Typed"], step_multiple=step_multiple),
+            InstanceSpec(
+                "a",
+                fmus["Tst3Typed"],
+                parameters={"u": 1.0, "f": 0.5},
+                unconnected_inputs=("i8", "w", "b"),
+            ),
+            InstanceSpec(
+                "b",
+                fmus["Tst3Typed"],
+                step_multiple=step_multiple,
+                unconnected_inputs=("u", "f", "w", "b"),
+            ),
         ],
         [Connection("a.i8p", "b.i8")],  # a connected Int8 output, the rest only recorded
         stop_time=1.2,
@@ -573,8 +592,9 @@ def test_recorded_only_fmi3_outputs_are_current_in_every_row(fmus, step_multiple
 
 @pytest.mark.skipif(not shutil.which("gcc"), reason="needs gcc for the C test FMU")
 def test_fmi3_terminate_simulation_ends_the_run_at_the_fmus_time(fmus):
+    HELD = {"unconnected_inputs": ("f", "i8", "w", "b")}  # noqa: N806  (kept at start values)
     res = CoSimulation(
-        [InstanceSpec("a", fmus["Tst3Typed"], parameters={"u": 1.0, "t_end": 0.5})],
+        [InstanceSpec("a", fmus["Tst3Typed"], parameters={"u": 1.0, "t_end": 0.5}, **HELD)],
         [],
         stop_time=1.0,
         base_step=0.1,
@@ -583,7 +603,7 @@ def test_fmi3_terminate_simulation_ends_the_run_at_the_fmus_time(fmus):
     np.testing.assert_allclose(column(res, "a.x"), np.arange(6) * 0.1, atol=1e-12)
     # inside a step (t_end = 0.45): a lone instance gets its last row at t_end, as fmpy does
     res = CoSimulation(
-        [InstanceSpec("a", fmus["Tst3Typed"], parameters={"u": 1.0, "t_end": 0.45})],
+        [InstanceSpec("a", fmus["Tst3Typed"], parameters={"u": 1.0, "t_end": 0.45}, **HELD)],
         [],
         stop_time=1.0,
         base_step=0.1,
@@ -628,3 +648,21 @@ def test_sweep_runs_an_fmi3_me_instance_over_a_grid(fmus, tmp_path):
     assert [r["status"] for r in rows] == ["ok", "ok"]
     assert [float(r["ball.e"]) for r in rows] == [0.5, 0.9]
     assert all(float(r["t_end"]) == pytest.approx(1.5) for r in rows)
+
+
+def test_fmi3_float64_columns_are_written_as_floats_and_read_back_equal(fmus, tmp_path):
+    """results.csv writes Integer/Boolean columns as integers; a Float64 (FMI 3.0) is a float."""
+    from wmr_cosim.engine.results import Result
+
+    csv = tmp_path / "ball.csv"
+    res = CoSimulation(
+        [InstanceSpec("ball", fmus["Tst3Ball"], interface="model-exchange")],
+        [],
+        stop_time=0.5,
+        base_step=0.01,
+        output_csv=csv,
+    ).run()
+    back = Result.from_csv(csv)
+    assert "ball.h" not in res.integer_names
+    np.testing.assert_array_equal(back["ball.h"], res["ball.h"])
+    assert len(set(res["ball.h"])) > 10  # the ball moves: not a column of zeros

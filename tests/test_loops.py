@@ -10,6 +10,7 @@ import json
 import math
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -83,10 +84,15 @@ def two_fn_loop(
     first_fmu: str = "loop_fn",
     **kwargs,
 ):
-    """a.y -> b.u, b.y -> a.u: an algebraic loop of two LoopFn instances."""
+    """a.y -> b.u, b.y -> a.u: an algebraic loop of two LoopFn instances.
+
+    Their second input ``w`` keeps its start value 0 unless a source feeds it (``a.w``).
+    """
+    a_spec = {"unconnected_inputs": () if "a.w" in (sources or {}) else ("w",)}
+    a_spec.update(kwargs.pop("a_spec", {}))
     instances = [
-        InstanceSpec("a", fmus[first_fmu], parameters=first, **kwargs.pop("a_spec", {})),
-        InstanceSpec("b", fmus["loop_fn"], parameters=second),
+        InstanceSpec("a", fmus[first_fmu], parameters=first, **a_spec),
+        InstanceSpec("b", fmus["loop_fn"], parameters=second, unconnected_inputs=("w",)),
     ]
     connections = [Connection("a.y", "b.u"), Connection("b.y", "a.u")]
     common = dict(
@@ -260,10 +266,10 @@ def test_loop_inside_a_larger_system_keeps_the_rest_of_the_order(loop_fmus, algo
     fn, integ = loop_fmus["loop_fn"], loop_fmus["loop_integrator"]
     instances = [
         InstanceSpec("integ", integ),
-        InstanceSpec("post", fn, parameters={"a": 2.0}),
-        InstanceSpec("b", fn, parameters={"a": -0.8, "b": 2.0}),
+        InstanceSpec("post", fn, parameters={"a": 2.0}, unconnected_inputs=("w",)),
+        InstanceSpec("b", fn, parameters={"a": -0.8, "b": 2.0}, unconnected_inputs=("w",)),
         InstanceSpec("a", fn, parameters={"a": 0.5, "b": 1.0}),
-        InstanceSpec("pre", fn, parameters={"a": 1.0, "b": 1.0}),
+        InstanceSpec("pre", fn, parameters={"a": 1.0, "b": 1.0}, unconnected_inputs=("w",)),
     ]
     connections = [
         Connection("pre.y", "a.w"),
@@ -283,7 +289,17 @@ def test_loop_inside_a_larger_system_keeps_the_rest_of_the_order(loop_fmus, algo
         algorithm=algorithm,
     )
     # the same order as the acyclic system with the loop's feedback cut
-    cut = CoSimulation(instances, connections[:2] + connections[3:], stop_time=0.05, base_step=0.01)
+    cut = CoSimulation(
+        [
+            replace(i, unconnected_inputs={"a": ("u",), "pre": ("u", "w")}.get(i.name, ()))
+            if i.name in ("a", "pre")
+            else i
+            for i in instances
+        ],
+        connections[:2] + connections[3:],
+        stop_time=0.05,
+        base_step=0.01,
+    )
     order = sim.execution_order()
     assert order == ["pre", "b", "a", "post", "integ"]  # the loop's members as listed
     rest = [n for n in order if n not in ("a", "b")]
@@ -317,7 +333,9 @@ def test_iterate_gives_implicit_coupling_of_a_feedback_loop(loop_fmus, settings,
     lam, h = -20.0, 0.01
     instances = [
         InstanceSpec("integ", loop_fmus["loop_integrator"], parameters={"x0": 1.0}),
-        InstanceSpec("gain", loop_fmus["loop_fn"], parameters={"a": lam}),
+        InstanceSpec(
+            "gain", loop_fmus["loop_fn"], parameters={"a": lam}, unconnected_inputs=("w",)
+        ),
     ]
     connections = [Connection("integ.x", "gain.u"), Connection("gain.y", "integ.u")]
     common = dict(stop_time=0.2, base_step=h, record=["integ.x"], algorithm=algorithm)
@@ -404,9 +422,11 @@ tolerance = 1e-12
 [instances.a]
 fmu = "{loop_fmus["loop_fn"].as_posix()}"
 parameters = {{ a = 0.5, b = 1.0 }}
+unconnected_inputs = ["w"]
 [instances.b]
 fmu = "{loop_fmus["loop_fn"].as_posix()}"
 parameters = {{ kind = 1 }}
+unconnected_inputs = ["w"]
 
 [connections]
 "b.u" = "a.y"
@@ -462,7 +482,9 @@ def test_the_loop_is_solved_in_initialization_mode_too(loop_fmus, algorithm):
     sim = LoopCoSimulation(
         [
             InstanceSpec("latch", loop_fmus["loop_latch"], parameters={"a": 0.5, "b": 1.0}),
-            InstanceSpec("fn", loop_fmus["loop_fn"], parameters={"a": 0.5}),
+            InstanceSpec(
+                "fn", loop_fmus["loop_fn"], parameters={"a": 0.5}, unconnected_inputs=("w",)
+            ),
         ],
         [Connection("latch.y", "fn.u"), Connection("fn.y", "latch.u")],
         loops=NEWTON,

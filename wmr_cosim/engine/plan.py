@@ -19,6 +19,7 @@ import numpy as np
 
 from wmr_cosim.engine import graph, module_clash
 from wmr_cosim.engine.model_description import (
+    FLOAT_TYPES,
     element_count,
     element_names,
     is_fmi3,
@@ -202,16 +203,19 @@ def _check_every_input_fed(plans: Mapping[str, InstancePlan], fed: Mapping[str, 
                 raise ConnectionSpecError(
                     f"{where}, but {fed[f'{ip.name}.{name}']} feeds it; remove one of the two"
                 )
+    # an input whose start value the instance's parameters give is held there on purpose
     missing = [
         name
         for name in unfed_inputs(plans, fed)
         if name.split(".", 1)[1] not in plans[name.split(".", 1)[0]].spec.unconnected_inputs
+        and name.split(".", 1)[1] not in plans[name.split(".", 1)[0]].spec.parameters
     ]
     if missing:
         raise ConnectionSpecError(
             f"input{'s' if len(missing) > 1 else ''} fed by nothing: {', '.join(missing)}; "
-            "connect each to an output, drive it with a source, or list it in its instance's "
-            "unconnected_inputs to keep its start value (docs/scenarios.md)"
+            "connect each to an output, drive it with a source, give its value in the "
+            "instance's parameters, or list it in its instance's unconnected_inputs to keep "
+            "its start value (docs/scenarios.md)"
         )
 
 
@@ -399,11 +403,21 @@ def make_plan(
         n_slots=next_slot,
         edges=edges,
         loops=loops,
+        # per recorded column (an array's elements each), as the results files name them
         record_units={
             "time": "s",
-            **{f"{ip.name}.{v.name}": unit_of(v) for ip, v in recorded},
+            **{
+                f"{ip.name}.{element}": unit_of(v)
+                for ip, v in recorded
+                for element in element_names(v)
+            },
         },
-        integer_names=[f"{ip.name}.{v.name}" for ip, v in recorded if v.type != "Real"],
+        integer_names=[
+            f"{ip.name}.{element}"
+            for ip, v in recorded
+            if v.type not in FLOAT_TYPES
+            for element in element_names(v)
+        ],
     )
 
 

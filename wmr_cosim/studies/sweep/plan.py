@@ -10,6 +10,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from wmr_cosim.engine.model_description import FLOAT_TYPES, INTEGER_TYPES
 from wmr_cosim.errors import ScenarioError, WmrCosimError
 
 if TYPE_CHECKING:
@@ -200,9 +201,9 @@ def plan_runs(
 def _fits(value: Any, fmi_type: str) -> bool:
     """Whether a sweep value can be set on an FMI variable of this type."""
     number = isinstance(value, int | float) and not isinstance(value, bool)
-    if fmi_type == "Real":
+    if fmi_type in FLOAT_TYPES:  # FMI 2.0 Real, FMI 3.0 Float64 and Float32
         return number
-    if fmi_type in ("Integer", "Enumeration"):
+    if fmi_type in INTEGER_TYPES:  # FMI 2.0 Integer, Enumeration, FMI 3.0 Int8 ... UInt64
         return number and float(value).is_integer()
     if fmi_type == "Boolean":
         return isinstance(value, bool)
