@@ -26,7 +26,14 @@ from wmr_cosim.engine.results import Result
 from wmr_cosim.engine.sources import Step
 from wmr_cosim.errors import ScenarioError
 from wmr_cosim.scenario import load_scenario
-from wmr_cosim.scenario.ssp import NS, export_ssp, load_ssp, schema_errors, validate_ssd
+from wmr_cosim.scenario.ssp import (
+    NS,
+    PARAMETER_SET_NAME,
+    export_ssp,
+    load_ssp,
+    schema_errors,
+    validate_ssd,
+)
 
 REPO = Path(__file__).resolve().parent.parent
 FIG3 = REPO / "scenarios" / "paper_fig3.toml"
@@ -71,6 +78,10 @@ def test_exported_ssd_validates_and_describes_the_system(fig4_ssp):
         for p in plant.iterfind(".//ssv:Parameter", NS)
     }
     assert values == {"y0": "0.05", "theta0": "0.26041856868257235", "v0": "0.167"}
+    # every component's bindings carry one set name: importers that collect sets by name
+    # (Ecos, libcosim) see one set for the whole system
+    sets = root.findall(".//ssd:ParameterBinding/ssd:ParameterValues/ssv:ParameterSet", NS)
+    assert len(sets) == 3 and {s.get("name") for s in sets} == {PARAMETER_SET_NAME}
     assert len(root.findall("ssd:System/ssd:Connections/ssd:Connection", NS)) == 11
     experiment = root.find("ssd:DefaultExperiment", NS)
     assert (experiment.get("startTime"), experiment.get("stopTime")) == ("0.0", "20.0")
@@ -85,6 +96,7 @@ def test_parameter_files_variant_validates(tmp_path, built_fmus):
     with zipfile.ZipFile(ssp) as zf:
         ssv = etree.fromstring(zf.read("resources/plant.ssv"))
     assert schema_errors(ssv) == []
+    assert ssv.get("name") == PARAMETER_SET_NAME  # the one set name, in every file too
     binding = ssd_root(ssp).find(".//ssd:Component[@name='plant']//ssd:ParameterBinding", NS)
     assert binding.get("source") == "resources/plant.ssv"
     assert load_ssp(ssp, extract_dir=tmp_path / "x").instances["plant"].parameters["y0"] == 0.05

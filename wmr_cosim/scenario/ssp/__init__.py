@@ -19,6 +19,11 @@ What SSP 1.0 cannot say is kept in annotations:
   are also written as start values of their inputs, which every importer applies; other
   sources exist only in this annotation (other tools keep such an input at its start value).
 
+Every component's parameter bindings are one parameter set named ``PARAMETER_SET_NAME``
+(``"scenario"``): importers that collect sets by name across components see one set that
+configures the whole system (Ecos applies bindings only through a named set,
+``EcosSimulation.init(parameter_set="scenario")``; libcosim merges them the same way).
+
 Connectors are written for every output and parameter and for the inputs that are connected
 (fmpy's ``simulate_ssp`` sets every input connector each step, to 0 when nothing feeds it, so
 an unconnected input must not be a connector there).
@@ -44,10 +49,17 @@ from __future__ import annotations
 
 from wmr_cosim.scenario.ssp.export import export_ssp
 from wmr_cosim.scenario.ssp.read import load_ssp
-from wmr_cosim.scenario.ssp.schema import NS, SSD_NAME, schema_errors, validate_ssd
+from wmr_cosim.scenario.ssp.schema import (
+    NS,
+    PARAMETER_SET_NAME,
+    SSD_NAME,
+    schema_errors,
+    validate_ssd,
+)
 
 __all__ = [
     "NS",
+    "PARAMETER_SET_NAME",
     "SSD_NAME",
     "export_ssp",
     "load_ssp",

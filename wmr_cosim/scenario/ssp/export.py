@@ -5,7 +5,9 @@ connector unless connected (fmpy's ``simulate_ssp`` refuses them), Enumeration c
 with their type and ``ssv:Enumeration`` values (or, for libcosim, which aborts on any
 Enumeration, none and ``ssv:Integer``: ``enumerations="integers"``), files named by String
 parameters bundled under ``resources/files/``, an ``ElementGeometry`` for each component, and
-``[scenario.adaptive]`` in our annotation.
+``[scenario.adaptive]`` in our annotation. Every component's parameter set has the same name
+(``PARAMETER_SET_NAME``), so that Ecos, which applies bindings only through one named set per
+``init``, and libcosim, which merges sets by name, see one set for the whole system.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from wmr_cosim.scenario.ssp.schema import (
     NS,
     OSP_ANNOTATION,
     OSP_NS,
+    PARAMETER_SET_NAME,
     PARAMETER_SET_TYPE,
     SSD_NAME,
     WMR_ANNOTATION,
@@ -375,7 +378,8 @@ def export_ssp(
         ]
         if entries:
             where = f"instances.{spec.name}.parameters"
-            pset = _parameter_set(spec.name, entries, units, where, enumerations)
+            # one name for every component's set: one named set for the whole system
+            pset = _parameter_set(PARAMETER_SET_NAME, entries, units, where, enumerations)
             if enumerations == "items":  # ssv:Enumeration values name a type defined here
                 for mv, _value in entries:
                     if mv.type == "Enumeration" and mv.declaredType is not None:

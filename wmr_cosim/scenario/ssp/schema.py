@@ -46,6 +46,13 @@ PARAMETER_SET_TYPE = "application/x-ssp-parameter-set"
 PARAMETER_MAPPING_TYPE = "application/x-ssp-parameter-mapping"
 
 
+# The name of every parameter set the export writes (one per component): importers that
+# collect parameter sets by name across components (Ecos, libcosim) then see ONE set that
+# configures the whole system; Ecos applies bindings only through a named set
+# (``EcosSimulation.init(parameter_set=PARAMETER_SET_NAME)``).
+PARAMETER_SET_NAME = "scenario"
+
+
 # an archive that unpacks to more than this is refused (a zip bomb, or not an SSP of FMUs)
 MAX_UNPACKED_BYTES = 4 * 1024**3
 
