@@ -316,6 +316,26 @@ def stair_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def ecospy() -> Any:
+    """The ``ecospy`` module (Ecos), or a skip that says why it cannot be used here.
+
+    Its native library needs libtbb.so.12 (Debian/Ubuntu: the package ``libtbb12``); without
+    it the import fails with an OSError, and the Ecos tests skip instead of failing.
+    """
+    try:
+        import ecospy as module
+    except ImportError:
+        pytest.skip("ecospy (test extra) is not installed")
+    except OSError as exc:
+        pytest.skip(
+            f"ecospy's native library cannot load here ({exc}); "
+            "it needs libtbb.so.12 (Debian/Ubuntu: apt-get install libtbb12)"
+        )
+    module.EcosLib.set_log_level("warn")  # its default logs every instance it loads
+    return module
+
+
+@pytest.fixture(scope="session")
 def c_host(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """tests/c_host/cosim_host.c compiled with gcc against fmpy's FMI 2.0 headers."""
     import shutil

@@ -29,7 +29,7 @@ def test_the_page_has_the_recipes():
     joined = "\n".join(blocks)
     assert len(blocks) >= 3
     for needed in ("fmpy_parameter_set", "log_output_level", "last_real_values",
-                   "write_host_config"):  # fmt: skip
+                   "write_host_config", 'init(parameter_set="scenario")'):  # fmt: skip
         assert needed in joined, needed
 
 
@@ -42,9 +42,24 @@ def test_importing_recipes_run_as_written(tmp_path, monkeypatch, capsys, built_f
     assert cli_main(["export-ssp", str(ROOT / "scenarios" / "paper_fig4.toml"), "-o",
                      "fig4.ssp"]) == 0  # fmt: skip
     capsys.readouterr()
+    ecos_unusable = None  # the Ecos recipe needs ecospy's native library (libtbb.so.12)
+    try:
+        import ecospy  # noqa: F401
+    except (ImportError, OSError) as exc:
+        ecos_unusable = f"ecospy cannot be used here ({exc}); the Ecos recipe was not run"
+    ran_ecos = False
     for k, block in enumerate(python_blocks(PAGE.read_text())):
+        if "ecospy" in block:
+            if ecos_unusable:
+                continue
+            ran_ecos = True
         exec(compile(block, f"{PAGE.name}, python block {k + 1}", "exec"), {})
     out = capsys.readouterr().out
-    x, y = (float(v) for v in re.search(r"x = (\S+) m, y = (\S+) m", out).groups())
-    assert 0.3 < x < 0.7 and abs(y) < 0.05  # Fig. 4 at 3 s: ~0.5 m along, e_y decaying
+    found = re.findall(r"x = (\S+) m, y = (\S+) m", out)  # libcosim's, then Ecos's
+    assert len(found) == 1 + ran_ecos
+    for x, y in found:
+        # Fig. 4 at 3 s: ~0.5 m along, e_y decaying from its 78 mm peak
+        assert 0.3 < float(x) < 0.7 and abs(float(y)) < 0.05
     assert (tmp_path / "host" / "host.cfg").is_file()
+    if ecos_unusable:
+        pytest.skip(ecos_unusable)

@@ -23,15 +23,31 @@ libcosim (fixed-step, Jacobi-like, from the SSP with its OSP step annotations)
     Multi-rate (path at 10 ms) libcosim makes a slow instance's outputs visible at the end of
     its step, our master right after the doStep call: a 10 ms difference in the path loop
     (measured |dy| 3.4e-4 m, |dtheta| 2.6e-3 rad).
+Ecos (ecospy, fixed step, Jacobi, every FMU at the simulation's one step size)
+    Reads the SSP's bindings through one named parameter set (the export names every
+    component's set alike) and, after initialization, passes the initial outputs on before
+    the first step, as our master does: single-rate Jacobi from the Fig. 4 start gives our
+    plant states bit for bit. It reads a feedthrough output after setting the new inputs, our
+    master before: the path controller's outputs are ours one row later, exactly. It does not
+    read the OSP StepSizeHint (0.7.2), so the default export runs the path controller at 1 ms
+    instead of 10 ms; against `wmr-cosim run` (Gauss-Seidel, path at 10 ms) the difference is
+    that of the path loop's sample and hold, a delay of about T/2 + h = 6 ms: bounded by
+    6 ms times the largest rate of each state (measured |dy| 1.7e-4 m, |dtheta| 6.0e-4 rad,
+    |dalpha| 6.1e-4 rad over 20 s against bounds 2.6e-4 m, 1.8e-3 rad, 5.3e-3 rad).
 the C host (tests/c_host/cosim_host.c, our master's calls in our master's order)
     bit-identical results, plant alone and closed loop, asserted exactly.
 """
 
 from __future__ import annotations
 
+import math
 import os
+import shutil
+import stat
 import subprocess
 import sys
+import tempfile
+import zipfile
 from dataclasses import replace
 from pathlib import Path
 
@@ -39,13 +55,14 @@ import fmpy
 import numpy as np
 import pytest
 
+from wmr_components.path_controller import model as path_model
 from wmr_cosim.build import hostenv
 from wmr_cosim.cli import main as cli_main
 from wmr_cosim.engine.results import Result
 from wmr_cosim.engine.sources import Constant
 from wmr_cosim.scenario import InstanceConfig, Scenario, load_scenario
 from wmr_cosim.scenario.importer_recipes import fmpy_parameter_set, write_host_config
-from wmr_cosim.scenario.ssp import export_ssp, load_ssp
+from wmr_cosim.scenario.ssp import PARAMETER_SET_NAME, export_ssp, load_ssp
 
 REPO = Path(__file__).resolve().parent.parent
 FIG4 = REPO / "scenarios" / "paper_fig4.toml"
@@ -235,6 +252,170 @@ def test_libcosim_runs_the_path_controller_at_its_own_step(exports):
     assert len(changed_after) > 100 and np.all(changed_after % 10 == 0)
     for name, tol in LIBCOSIM_MULTIRATE_TOL.items():
         assert max_diff(theirs[name], reference[name][1:]) < tol, name
+
+
+# --- Ecos (ecospy) -------------------------------------------------------------------------------
+
+
+def ecos_name(name: str) -> str:
+    """Ecos names variables ``instance::variable``."""
+    inst, var = name.split(".", 1)
+    return f"{inst}::{var}"
+
+
+def run_ecos(ecospy, ssp: Path, names: list[str], steps: int, every: int = 1):
+    """Ecos's run of an SSP: the values of ``names`` after init (row 0) and after every
+    ``every`` steps of H, up to ``steps`` steps."""
+    with ecospy.EcosSimulation(ssp_path=str(ssp), step_size=H) as sim:
+        assert sim.init(parameter_set=PARAMETER_SET_NAME)
+        rows = [[sim.get_real(ecos_name(n)) for n in names]]
+        for _ in range(steps // every):
+            sim.step(every)  # a count of steps: its step_until compares a float sum of steps
+            rows.append([sim.get_real(ecos_name(n)) for n in names])
+        sim.terminate()
+    table = np.array(rows)
+    return {n: table[:, j] for j, n in enumerate(names)}
+
+
+def test_ecos_applies_the_one_parameter_set_to_every_instance(tmp_path, ecospy, built_fmus):
+    base = fig4()
+    changes = {"motor": {"kv": 25.0}, "path": {"k": 1.25, "v_cruise": 0.15}}
+    instances = {
+        name: replace(inst, parameters={**inst.parameters, **changes.get(name, {})})
+        for name, inst in base.instances.items()
+    }
+    scenario = replace(base, instances=instances)
+    ssp = export_ssp(scenario, tmp_path / "fig4_changed.ssp")
+    with ecospy.EcosSimulation(ssp_path=str(ssp), step_size=H) as sim:
+        assert sim.init(parameter_set=PARAMETER_SET_NAME)
+        for name, inst in scenario.instances.items():
+            md = fmpy.read_model_description(str(built_fmus[inst.fmu]))
+            starts = {v.name: v.start for v in md.modelVariables if v.type == "Real"}
+            # the check means something: every instance has a value unlike its FMU's default
+            assert any(float(starts[p]) != value for p, value in inst.parameters.items()), name
+            for p, value in inst.parameters.items():
+                assert sim.get_real(f"{name}::{p}") == value, f"{name}.{p}"
+        # and the robot starts where the scenario says, not at the origin
+        plant = scenario.instances["plant"].parameters
+        assert sim.get_real("plant::y") == plant["y0"]
+        assert sim.get_real("plant::theta") == plant["theta0"]
+        assert sim.get_real("plant::v") == plant["v0"]
+        sim.terminate()
+
+
+def test_ecos_runs_fig4_as_our_jacobi_does(exports, ecospy):
+    n = round(STOP / H)
+    theirs = run_ecos(ecospy, exports["fig4"], RECORD, n)
+    reference = ours(exports["fig4"])
+    for name in STATES:  # row k: after k steps, in both
+        assert max_diff(theirs[name], reference[name]) < EXACT_TOL, name  # measured: 0
+    # Ecos reads the path controller's (feedthrough) outputs after setting the new inputs,
+    # our master before: the same values, one row later
+    for name in ("path.e_y", "path.alpha_ref"):
+        assert max_diff(theirs[name][1:-1], reference[name][2:]) < EXACT_TOL, name
+
+
+def test_ecos_gives_the_fig4_result_of_wmr_cosim_run(tmp_path, ecospy, built_fmus, capsys):
+    """The default export of Fig. 4 (20 s) in Ecos against `wmr-cosim run` of the scenario."""
+    assert cli_main(["run", str(FIG4), "--out", str(tmp_path / "run"), "--no-plot", "-q"]) == 0
+    capsys.readouterr()
+    reference = Result.from_csv(tmp_path / "run" / "results.csv")  # every 10 ms
+    scenario = load_scenario(FIG4)
+    ssp = export_ssp(scenario, tmp_path / "fig4.ssp")
+    every = round(scenario.record_interval / H)
+    steps = round((scenario.stop_time - scenario.start_time) / H)
+    theirs = run_ecos(ecospy, ssp, STATES + ["path.e_y"], steps, every)
+    assert len(theirs["plant.x"]) == len(reference) == 2001
+    # it starts where the scenario says
+    start = scenario.instances["plant"].parameters
+    assert (theirs["plant.x"][0], theirs["plant.y"][0]) == (0.0, start["y0"])
+    assert (theirs["plant.theta"][0], theirs["plant.v"][0]) == (start["theta0"], start["v0"])
+    # the path loop at 1 ms (Ecos) instead of a 10 ms sample and hold (ours) acts as a delay
+    # of about T/2 + h: each state differs by at most that delay times its largest rate
+    delay = 0.5 * 10 * H + H
+    rates = {
+        "plant.y": np.max(np.abs(reference["path.e_y_dot"])),
+        "plant.theta": np.max(np.abs(reference["plant.yaw_rate"])),
+        "plant.alpha": np.max(np.abs(reference["plant.alpha_dot"])),
+    }
+    for name, rate in rates.items():
+        assert max_diff(theirs[name], reference[name]) < delay * rate, name
+    # along track and speed: the loops agree to 0.01 % of the distance and of v (measured
+    # 1.8e-5 m and 8.5e-5 m/s, the Jacobi start of the speed loop)
+    assert max_diff(theirs["plant.x"], reference["plant.x"]) < 1e-4 * reference["plant.x"][-1]
+    assert max_diff(theirs["plant.v"], reference["plant.v"]) < 1e-3 * start["v0"]
+    # and it is Fig. 4: eq. (12)'s triple-pole return to the line, within the acceptance bounds
+    # of tests/test_paper_scenarios.py (measured 0.77 mm from eq. (12))
+    k = scenario.instances["path"].parameters["k"]
+    e_y_dot0 = start["v0"] * math.sin(start["theta0"])
+    eq12 = np.array(
+        [path_model.triple_pole_solution(t, k, start["y0"], e_y_dot0) for t in reference.time]
+    )
+    assert np.max(np.abs(theirs["path.e_y"] - eq12)) < 5e-3
+    assert abs(theirs["path.e_y"][-1]) < 1e-3
+    assert 0.074 < np.max(theirs["path.e_y"]) < 0.082
+
+
+def proxy_ssp(ssp: Path, folder: Path) -> Path:
+    """The SSP unpacked, each FMU run by Ecos in its own proxyfmu process."""
+    with zipfile.ZipFile(ssp) as zf:
+        zf.extractall(folder)
+    ssd = folder / "SystemStructure.ssd"
+    text = ssd.read_text(encoding="utf-8")
+    ssd.write_text(
+        text.replace('source="resources/', 'source="proxyfmu://localhost?file=resources/'),
+        encoding="utf-8",
+    )
+    return folder
+
+
+def test_ecos_runs_our_fmus_in_proxy_processes_with_the_host_env(
+    tmp_path, ecospy, exports, monkeypatch
+):
+    """proxyfmu is a C++ program: our FMUs need there what any non-Python host needs."""
+    # ecospy 0.7.2's wheel installs proxyfmu without the execute permission: use a copy
+    shipped = Path(ecospy.__file__).parent / "binaries" / "proxyfmu"
+    (tmp_path / "bin").mkdir()
+    proxyfmu = shutil.copy(shipped, tmp_path / "bin" / "proxyfmu")
+    os.chmod(proxyfmu, os.stat(proxyfmu).st_mode | stat.S_IXUSR)
+    monkeypatch.setenv("PATH", f"{tmp_path / 'bin'}{os.pathsep}{os.environ['PATH']}")
+    folder = proxy_ssp(exports["fig4"], tmp_path / "proxied")
+    sockets = Path(tempfile.gettempdir())
+    before = set(sockets.glob("*_*-*-*-*-*"))  # proxyfmu leaves /tmp/INSTANCE_UUID behind
+    steps = 500
+    try:
+        # without the host-env settings the child cannot load the FMU. Checked in a fresh
+        # process: after a proxy that failed to start, Ecos 0.7.2 aborts the next proxy start
+        # in the same process ("std::future_error: Promise already satisfied", measured)
+        attempt = (
+            "import os, sys, ecospy\n"
+            "try:\n"
+            "    ecospy.EcosSimulation(ssp_path=sys.argv[1], step_size=1e-3)\n"
+            "except Exception as exc:\n"
+            "    print(exc, flush=True)\n"
+            "    os._exit(3)\n"
+            "os._exit(0)\n"
+        )
+        done = subprocess.run(
+            [sys.executable, "-c", attempt, str(folder)],
+            env=clean_environment(),
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert done.returncode == 3, done.stdout + done.stderr
+        assert "Unable to create/bind proxyfmu process" in done.stdout
+        for name, value in hostenv.host_environment("Linux").as_dict().items():
+            monkeypatch.setenv(name, value)
+        theirs = run_ecos(ecospy, folder, STATES, steps)
+    finally:
+        for left in set(sockets.glob("*_*-*-*-*-*")) - before:
+            if left.name.split("_")[0] in ("plant", "motor", "path"):
+                shutil.rmtree(left, ignore_errors=True) if left.is_dir() else left.unlink()
+    in_process = run_ecos(ecospy, exports["fig4"], STATES, steps)
+    assert theirs["plant.x"][-1] > 0.08  # it drove 0.5 s
+    for name in STATES:
+        assert np.array_equal(theirs[name], in_process[name]), name
 
 
 # --- a C host ---------------------------------------------------------------------------------
