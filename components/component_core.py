@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import dataclasses
 import math
 import operator
 from collections.abc import Callable
@@ -61,6 +62,62 @@ class Port:
     display_unit: str = ""
     nominal: float | None = None
     tunable: bool = False
+
+
+# The nominal magnitude of each signal (input or output) of the components, by port name
+# (a name means the same quantity in every component: plant.x feeds path.x). Magnitudes of the
+# paper's scenarios (Petrov, IECON'91, Figs. 3-5: v = 0.167 m/s, e_y0 = 0.05 m), as measured in
+# this project's runs of scenarios/paper_fig3.toml, paper_fig4.toml, paper_fig5.toml.
+# Importers scale tolerances and plots by them; the adaptive step scales its error by them.
+NOMINAL_SIGNALS: dict[str, float] = {
+    # positions, m: the paths are metres long (Fig. 4 runs 3.3 m in 20 s; circle radius 1 m)
+    "x": 1.0,
+    "y": 1.0,
+    "e_x": 1.0,
+    "e_y": 0.05,  # the start offset e_y0 of Figs. 4 and 5
+    "e_y_dot": 0.05,  # m/s, Fig. 4's e_y'0 = 0.043 m/s
+    # angles, rad: headings turn by radians (circle: 2 pi), steering stays below alpha_max
+    "theta": 1.0,
+    "e_theta": 0.3,  # Fig. 4's start heading error 0.26 rad
+    "alpha": 0.3,  # Fig. 4's steering peaks at 0.275 rad
+    "alpha_ref": 0.3,
+    "alpha_model": 0.3,
+    "beta_1": 50.0,  # wheel rotation angles: 56 rad after Fig. 4's 20 s (3.3 m / 0.06 m)
+    "beta_2": 50.0,
+    "beta_3": 50.0,
+    # speeds
+    "v": 0.2,  # m/s, the paper's 0.167 m/s
+    "v_ref": 0.2,
+    "alpha_dot": 1.0,  # rad/s, Fig. 4 peak 0.89 rad/s
+    "yaw_rate": 0.3,  # rad/s, Fig. 4 peak 0.29 rad/s
+    "omega_drive": 3.0,  # rad/s, v n_d / r = 0.167 / 0.06 = 2.8 rad/s
+    "omega_drive_model": 3.0,
+    "omega_drive_target": 3.0,
+    "omega_steer": 1.0,  # rad/s, Fig. 3's 0.5 rad/s step, Fig. 4's 0.89 rad/s peak
+    "omega_steer_model": 1.0,
+    "omega_steer_target": 1.0,
+    "omega_steer_ref": 1.0,
+    # motors
+    "u_drive": 2.0,  # V, cruising at 0.167 m/s takes 2.1 V (Fig. 4)
+    "u_steer": 10.0,  # V, Fig. 3's step peaks at 15 V, Fig. 4's start at the 24 V limit
+    "i_drive": 2.0,  # A, 1.5 A cruising (Fig. 4)
+    "i_steer": 2.0,  # A, Fig. 3's step peaks at 2.5 A
+    "load_force": 10.0,  # N, scenarios/load_step.toml's 15 N step
+}
+
+
+def with_nominals(ports: tuple[Port, ...]) -> tuple[Port, ...]:
+    """``ports`` with each input's and output's nominal from :data:`NOMINAL_SIGNALS` (a
+    nominal given on the port itself wins). A signal missing from the table is an error, so
+    that no component goes without."""
+    out = []
+    for port in ports:
+        if port.causality in ("input", "output") and port.nominal is None and not port.string:
+            if port.name not in NOMINAL_SIGNALS:
+                raise KeyError(f"no nominal value for the signal {port.name!r}")
+            port = dataclasses.replace(port, nominal=NOMINAL_SIGNALS[port.name])
+        out.append(port)
+    return tuple(out)
 
 
 # value-reference lists memoized per instance by the fast get/set paths
@@ -127,6 +184,9 @@ class ComponentCore:
         )
         self._inputs = tuple(p.name for p in self.PORTS if p.causality == "input")
         self._parameters = tuple(p.name for p in self.PORTS if p.causality == "parameter")
+        self._tunable = frozenset(
+            p.name for p in self.PORTS if p.causality == "parameter" and p.tunable
+        )
         self._output_cache: dict[str, float] | None = None
         self._initialized = False
         for port in self.PORTS:
@@ -158,10 +218,45 @@ class ComponentCore:
     def _generic_set_floats(self, vrs: list[int], values: list[float]) -> None:
         raise NotImplementedError
 
+    def _warn(self, message: str) -> None:
+        """Write a warning to the FMU's log."""
+        raise NotImplementedError
+
     def _set_port(self, name: str, value: Any) -> None:
         """The setter of a registered input or parameter."""
+        if self._initialized and name in self._parameters:
+            self._retune(name, value)
+            return
         object.__setattr__(self, name, value)
         self._output_cache = None  # outputs may depend directly on this value
+
+    def _retune(self, name: str, value: Any) -> None:
+        """Set a parameter after initialization.
+
+        A fixed parameter keeps its value and the set is ignored with a warning in the FMU's
+        log: the slave read it when initialization ended, so a new value would not take
+        effect (or only in part). It is not an exception, because pythonfmu turns every
+        exception into fmi2Fatal, which ends the instance. A tunable parameter takes the
+        value if it passes the component's checks; else the old value stays and the call
+        fails, as for any non-physical value.
+        """
+        if name not in self._tunable:
+            tunable = ", ".join(sorted(self._tunable)) or "none"
+            self._warn(
+                f"{self.modelName}: parameter {name} is fixed after initialization (the slave "
+                f"read it when initialization ended); {value!r} ignored, it stays "
+                f"{getattr(self, name)!r}. Tunable parameters: {tunable}"
+            )
+            return
+        old = getattr(self, name)
+        object.__setattr__(self, name, value)
+        try:
+            self._check_finite((name,))
+            self._check_tunable()
+        except ValueError:
+            object.__setattr__(self, name, old)
+            raise
+        self._output_cache = None
 
     # Fast paths of the two calls a master makes every step (the libraries' generic versions
     # check each variable's type and call a getter/setter closure per value). Anything not a
@@ -271,6 +366,10 @@ class ComponentCore:
         """Check parameters and (re)build the internal state from them."""
         raise NotImplementedError
 
+    def _check_tunable(self) -> None:
+        """Check the tunable parameters (raise ValueError naming one that is wrong); run when
+        one is set after initialization. Components with tunable parameters override it."""
+
     def _compute_outputs(self) -> dict[str, float]:
         raise NotImplementedError
 
@@ -306,6 +405,17 @@ class ComponentCore:
         self._setup()
         self._initialized = True
         self._output_cache = None
+        self._inputs_only_fast_set()
+
+    def _inputs_only_fast_set(self) -> None:
+        """After initialization parameters go through _set_port (fixed ones are refused,
+        tunable ones checked): the fast set path keeps the inputs only."""
+        inputs = frozenset(self._inputs)
+        self._real_settable = frozenset(
+            vr for vr in self._real_settable if self._real_names[vr] in inputs
+        )
+        self._set_plans = {}
+        self._last_set = (None, False)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if not self._initialized:  # a host that skipped initialization mode
@@ -352,6 +462,8 @@ class ComponentCore:
         for name, value in state["variables"].items():
             object.__setattr__(self, name, value)
         self._initialized = state["initialized"]
+        if self._initialized:
+            self._inputs_only_fast_set()
         self._restore_internal_state(state["internal"])
         self._output_cache = None
 

@@ -24,6 +24,7 @@ from pythonfmu3 import (
     Fmi3Initial,
     Fmi3Slave,
     Fmi3SlaveBase,
+    Fmi3Status,
     Fmi3UpdateDiscreteStatesResult,
     Fmi3Variability,
     Int32,
@@ -31,7 +32,15 @@ from pythonfmu3 import (
     String,
 )
 
-from .component_core import _MAX_PLANS, ComponentCore, Port, _getter, _setter, port_table_markdown
+from .component_core import (
+    _MAX_PLANS,
+    ComponentCore,
+    Port,
+    _getter,
+    _setter,
+    port_table_markdown,
+    with_nominals,
+)
 
 __all__ = [
     "ComponentSlave",
@@ -41,6 +50,7 @@ __all__ = [
     "_MAX_PLANS",
     "_getter",
     "_setter",
+    "with_nominals",
 ]
 
 FMI_VERSION = "3.0"
@@ -152,6 +162,9 @@ class ComponentSlave(ComponentCore, Fmi3Slave):
 
     def _generic_set_floats(self, vrs: list[int], values: list[float]) -> None:
         Fmi3Slave.set_float64(self, vrs, values)
+
+    def _warn(self, message: str) -> None:
+        self.log(message, status=Fmi3Status.warning)
 
 
 class ModelExchangeSupport(ModelExchange):

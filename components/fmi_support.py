@@ -27,11 +27,27 @@ from pythonfmu import (
     Real,
     String,
 )
-from pythonfmu.enums import Fmi2Initial
+from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
-from .component_core import _MAX_PLANS, ComponentCore, Port, _getter, _setter, port_table_markdown
+from .component_core import (
+    _MAX_PLANS,
+    ComponentCore,
+    Port,
+    _getter,
+    _setter,
+    port_table_markdown,
+    with_nominals,
+)
 
-__all__ = ["ComponentSlave", "Port", "port_table_markdown", "_MAX_PLANS", "_getter", "_setter"]
+__all__ = [
+    "ComponentSlave",
+    "Port",
+    "port_table_markdown",
+    "with_nominals",
+    "_MAX_PLANS",
+    "_getter",
+    "_setter",
+]
 
 FMI_VERSION = "2.0"
 
@@ -121,3 +137,6 @@ class ComponentSlave(ComponentCore, Fmi2Slave):
 
     def _generic_set_floats(self, vrs: list[int], values: list[float]) -> None:
         Fmi2Slave.set_real(self, vrs, values)
+
+    def _warn(self, message: str) -> None:
+        self.log(message, status=Fmi2Status.warning)

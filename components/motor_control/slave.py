@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import asdict
 from typing import Any
 
-from ..fmi_support import ComponentSlave, Port
+from ..fmi_support import ComponentSlave, Port, with_nominals
 from . import model
 
 PORTS: tuple[Port, ...] = (
@@ -69,13 +69,61 @@ PORTS: tuple[Port, ...] = (
         depends_on=("v_ref", "alpha"),
         display_unit="rpm",
     ),
-    Port("ka", "parameter", "V.s/rad", "acceleration-loop gain ka of eq. (7)", 300.0, min=0.0),
-    Port("kv", "parameter", "1/s", "velocity-loop gain kv of eqs. (7)-(8)", 30.0, min=0.0),
-    Port("kp", "parameter", "1/s", "steering-angle gain kp of eqs. (9)-(10)", 3.0, min=0.0),
-    Port("gear_drive", "parameter", "1", "drive gear ratio n_d (as in the plant)", 1.0, min=0.0),
-    Port("gear_steer", "parameter", "1", "steering gear ratio n_s (as in the plant)", 1.0, min=0.0),
-    Port("r", "parameter", "m", "wheel radius (as in the plant)", 0.06, min=0.0),
-    Port("voltage_limit", "parameter", "V", "output voltages are clipped at +-this", 24.0, min=0.0),
+    Port(
+        "ka",
+        "parameter",
+        "V.s/rad",
+        "acceleration-loop gain ka of eq. (7)",
+        300.0,
+        min=0.0,
+        tunable=True,
+    ),
+    Port(
+        "kv",
+        "parameter",
+        "1/s",
+        "velocity-loop gain kv of eqs. (7)-(8)",
+        30.0,
+        min=0.0,
+        tunable=True,
+    ),
+    Port(
+        "kp",
+        "parameter",
+        "1/s",
+        "steering-angle gain kp of eqs. (9)-(10)",
+        3.0,
+        min=0.0,
+        tunable=True,
+    ),
+    Port(
+        "gear_drive",
+        "parameter",
+        "1",
+        "drive gear ratio n_d (as in the plant)",
+        1.0,
+        min=0.0,
+        tunable=True,
+    ),
+    Port(
+        "gear_steer",
+        "parameter",
+        "1",
+        "steering gear ratio n_s (as in the plant)",
+        1.0,
+        min=0.0,
+        tunable=True,
+    ),
+    Port("r", "parameter", "m", "wheel radius (as in the plant)", 0.06, min=0.0, tunable=True),
+    Port(
+        "voltage_limit",
+        "parameter",
+        "V",
+        "output voltages are clipped at +-this",
+        24.0,
+        min=0.0,
+        tunable=True,
+    ),
     Port(
         "steer_mode",
         "parameter",
@@ -87,6 +135,7 @@ PORTS: tuple[Port, ...] = (
         integer=True,
     ),
 )
+PORTS = with_nominals(PORTS)  # nominal magnitudes of the signals (component_core)
 
 _POSITIVE = ("ka", "kv", "kp", "gear_drive", "gear_steer", "r", "voltage_limit")
 
@@ -101,6 +150,9 @@ class MotorControl(ComponentSlave):
     )
     DEFAULT_STOP_TIME = 1.0
     DEFAULT_STEP = 1e-3
+
+    def _check_tunable(self) -> None:
+        self._require_positive(*_POSITIVE)
 
     def _setup(self) -> None:
         self._require_positive(*_POSITIVE)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from ..fmi_support import ComponentSlave, Port
+from ..fmi_support import ComponentSlave, Port, with_nominals
 from . import model, paths, tracking
 
 PORTS: tuple[Port, ...] = (
@@ -15,8 +15,8 @@ PORTS: tuple[Port, ...] = (
         "and clipped at alpha_max"
     ),
     Port("k", "parameter", "1/s", "triple pole of eq. (12) at -k (gain_mode 0)", 1.0, min=0.0),
-    Port("l", "parameter", "m", "wheelbase l used in eq. (13)", 0.16, min=0.0),
-    Port("v_cruise", "parameter", "m/s", "commanded speed v_ref", 0.167),
+    Port("l", "parameter", "m", "wheelbase l used in eq. (13)", 0.16, min=0.0, tunable=True),
+    Port("v_cruise", "parameter", "m/s", "commanded speed v_ref", 0.167, tunable=True),
     Port("line_x", "parameter", "m", "x of a point on the reference line", 0.0),
     Port("line_y", "parameter", "m", "y of a point on the reference line", 0.0),
     Port("line_heading", "parameter", "rad", "heading theta_r of the reference line", 0.0),
@@ -33,8 +33,25 @@ PORTS: tuple[Port, ...] = (
     Port("kp", "parameter", "1/s", "kp of eq. (12) (gain_mode 1; equals the steering kp)", 3.0),
     Port("k1", "parameter", "1/s2", "k1 of eq. (12) (gain_mode 1)", 3.0),
     Port("k0", "parameter", "1/s3", "k0 of eq. (12) (gain_mode 1)", 1.0),
-    Port("v_min", "parameter", "m/s", "speed floor in eq. (13) (standstill guard)", 0.05, min=0.0),
-    Port("alpha_max", "parameter", "rad", "steering command limit", 0.5, min=0.0, max=1.4),
+    Port(
+        "v_min",
+        "parameter",
+        "m/s",
+        "speed floor in eq. (13) (standstill guard)",
+        0.05,
+        min=0.0,
+        tunable=True,
+    ),
+    Port(
+        "alpha_max",
+        "parameter",
+        "rad",
+        "steering command limit",
+        0.5,
+        min=0.0,
+        max=1.4,
+        tunable=True,
+    ),
     Port(
         "approach_angle",
         "parameter",
@@ -43,9 +60,11 @@ PORTS: tuple[Port, ...] = (
         model.APPROACH_ANGLE,
         min=0.0,
         max=math.pi / 2.0,
+        tunable=True,
     ),
     *tracking.PATH_PORTS,
 )
+PORTS = with_nominals(PORTS)  # nominal magnitudes of the signals (component_core)
 
 
 class PathController(ComponentSlave):
@@ -60,13 +79,16 @@ class PathController(ComponentSlave):
     DEFAULT_STOP_TIME = 20.0
     DEFAULT_STEP = 1e-2
 
-    def _setup(self) -> None:
+    def _check_tunable(self) -> None:
         self._require_positive("l", "v_min", "alpha_max")
         if not 0.0 < self.approach_angle < math.pi / 2.0:
             raise ValueError(
                 f"PathController: parameter approach_angle = {self.approach_angle!r}: must be "
                 "between 0 and pi/2 rad (at pi/2 a large offset makes the vehicle circle)"
             )
+
+    def _setup(self) -> None:
+        self._check_tunable()
         if self.gain_mode == 0:
             if not self.k > 0.0:
                 raise ValueError(f"PathController: parameter k = {self.k!r}: must be > 0")

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import asdict
 from typing import Any
 
-from ..fmi_support import ComponentSlave, Port
+from ..fmi_support import ComponentSlave, Port, with_nominals
 from ..motor_control import model as mc
 from ..motor_control.slave import PORTS as MOTOR_PORTS
 from ..motor_control.slave import MotorControl
@@ -40,7 +40,15 @@ PORTS: tuple[Port, ...] = (
     Port(
         "kv", "parameter", "1/s", "closed-loop bandwidth of the velocity loops (as eq. (8))", 30.0
     ),
-    Port("kp", "parameter", "1/s", "steering-angle gain kp of eqs. (9)-(10)", 3.0, min=0.0),
+    Port(
+        "kp",
+        "parameter",
+        "1/s",
+        "steering-angle gain kp of eqs. (9)-(10)",
+        3.0,
+        min=0.0,
+        tunable=True,
+    ),
     *(p for p in MOTOR_PORTS if p.name in ("gear_drive", "gear_steer", "r", "voltage_limit")),
     *(p for p in MOTOR_PORTS if p.name == "steer_mode"),
     Port(
@@ -71,6 +79,7 @@ PORTS: tuple[Port, ...] = (
     Port("kp_steer", "parameter", "V.s/rad", "Kp of the steering loop (gain_mode 1)", 300.0),
     Port("ki_steer", "parameter", "V/rad", "Ki of the steering loop (gain_mode 1)", 9000.0),
 )
+PORTS = with_nominals(PORTS)  # nominal magnitudes of the signals (component_core)
 
 _POSITIVE = ("kv", "kp", "gear_drive", "gear_steer", "r", "voltage_limit")
 
@@ -86,6 +95,11 @@ class PIMotorControl(ComponentSlave):
     )
     DEFAULT_STOP_TIME = 1.0
     DEFAULT_STEP = 1e-3
+
+    def _check_tunable(self) -> None:
+        # re-read every step: kp, the gears, r and the voltage limit (kv and the PI gains are
+        # turned into the loops' gains here once, so they are fixed)
+        self._require_positive("kp", "gear_drive", "gear_steer", "r", "voltage_limit")
 
     def _setup(self) -> None:
         self._require_positive(*_POSITIVE)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..fmi_support import Port
+from ..fmi_support import Port, with_nominals
 from ..path_controller import model as path_model
 from ..path_controller import paths, tracking
 from . import model
@@ -25,6 +25,7 @@ PORTS: tuple[Port, ...] = (
     ),
     *tracking.PATH_PORTS,
 )
+PORTS = with_nominals(PORTS)  # nominal magnitudes of the signals (component_core)
 
 
 class Stanley(tracking.PathFollower):

@@ -6,7 +6,7 @@ import math
 from dataclasses import fields
 from typing import Any
 
-from ..fmi_support import ComponentSlave, Port
+from ..fmi_support import ComponentSlave, Port, with_nominals
 from . import model
 
 _PARAMETER_DOCS: dict[str, tuple[str, str, float | None, float | None]] = {
@@ -98,6 +98,7 @@ PORTS: tuple[Port, ...] = (
         for f in fields(model.PlantParameters)
     ),
 )
+PORTS = with_nominals(PORTS)  # nominal magnitudes of the signals (component_core)
 
 
 # Model Exchange (the FMI 3.0 edition): the event indicators of the end stops

@@ -80,6 +80,10 @@ def finish_model_description3(
             value = getattr(port, bound)
             if value is not None:
                 var.set(bound, str(int(value)) if port.integer else repr(float(value)))
+        if var.tag == "Float64" and getattr(port, "nominal", None) is not None:
+            var.set("nominal", repr(float(port.nominal)))
+        if getattr(port, "tunable", False) and port.causality == "parameter":
+            var.set("variability", "tunable")
 
     for kind in ("ModelExchange", "CoSimulation"):
         element = root.find(kind)
