@@ -7,23 +7,26 @@ from xml.etree import ElementTree as ET
 
 from wmr_cosim import build
 
+PYTHON_EDITIONS = [("python", "2.0"), ("python", "3.0")]
+
 
 def test_build_is_incremental(tmp_path):
-    # every edition of the registry: FMI 2.0 (pythonfmu) and FMI 3.0 (pythonfmu3)
-    first = build.build(["PathController"], dest=tmp_path, log=None)
+    # the Python editions: FMI 2.0 (pythonfmu) and FMI 3.0 (pythonfmu3); the native ones are
+    # tested in test_native.py
+    first = build.build(["PathController"], dest=tmp_path, log=None, editions=PYTHON_EDITIONS)
     assert [r.rebuilt for r in first] == [True, True]
     assert [r.path for r in first] == [
         build.fmu_path("PathController", tmp_path),
         build.fmu_path("PathController", tmp_path, "python", "3.0"),
     ]
     assert first[1].path == tmp_path / "fmi3" / "PathController.fmu"
-    second = build.build(["PathController"], dest=tmp_path, log=None)
+    second = build.build(["PathController"], dest=tmp_path, log=None, editions=PYTHON_EDITIONS)
     assert [r.rebuilt for r in second] == [False, False]
     assert not build.is_stale("PathController", tmp_path)
 
 
 def test_changed_stamp_means_stale(tmp_path):
-    build.build(["PathController"], dest=tmp_path, log=None)
+    build.build(["PathController"], dest=tmp_path, log=None, editions=PYTHON_EDITIONS)
     path = build.fmu_path("PathController", tmp_path)
     with zipfile.ZipFile(path) as zf:
         entries = {i.filename: zf.read(i) for i in zf.infolist()}
@@ -32,7 +35,7 @@ def test_changed_stamp_means_stale(tmp_path):
         for name, data in entries.items():
             zf.writestr(name, data)
     assert build.is_stale("PathController", tmp_path)
-    again = build.build(["PathController"], dest=tmp_path, log=None)
+    again = build.build(["PathController"], dest=tmp_path, log=None, editions=PYTHON_EDITIONS)
     assert [r.rebuilt for r in again] == [True, False]  # only the edition whose stamp changed
 
 
@@ -55,3 +58,13 @@ def test_model_description_carries_units_and_dependencies(built_fmus):
         if port.causality == "output":
             declared = {names[int(i) - 1] for i in outputs[port.name].split()}
             assert declared == set(port.depends_on), port.name
+
+
+def test_without_a_c_compiler_the_build_says_so_in_one_line(tmp_path, monkeypatch):
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+    lines: list[str] = []
+    reports = build.build(["MotorControl"], dest=tmp_path, log=lines.append,
+                          editions=[("native", "2.0"), ("native", "3.0")])  # fmt: skip
+    assert reports == []
+    assert len(lines) == 1 and "no C compiler found" in lines[0]  # one line for both
+    assert not (tmp_path / "native").exists()

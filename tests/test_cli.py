@@ -80,12 +80,15 @@ def test_info_shows_execution_order():
 
 def test_validate_is_clean():
     from wmr_cosim.build import COMPONENTS
+    from wmr_cosim.build.native import NATIVE_SPECS, find_compiler
 
     proc = cli("validate")
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    # every component in both editions (FMI 2.0 and FMI 3.0)
-    assert proc.stdout.count("no problems found") == 2 * len(COMPONENTS) >= 6
-    assert proc.stdout.count("/fmi3/") == len(COMPONENTS)
+    # every component in both Python editions (FMI 2.0 and FMI 3.0), and the native FMI 2.0
+    # and 3.0 editions of the three paper components where a C compiler is found
+    native = len(NATIVE_SPECS) if find_compiler() else 0
+    assert proc.stdout.count("no problems found") == 2 * len(COMPONENTS) + 2 * native >= 6
+    assert proc.stdout.count("/fmi3/") == len(COMPONENTS) + native
 
 
 def test_monolithic_run(tmp_path):
