@@ -59,8 +59,16 @@ def native_fmus() -> dict[tuple[str, str], Path]:
 
 # --- model descriptions --------------------------------------------------------------------------
 
-_SAME_FIELDS = ("name", "valueReference", "causality", "variability", "initial", "unit", "min",
-                "max", "description", "declaredType")  # fmt: skip
+_SAME_FIELDS = ("name", "valueReference", "causality", "initial", "unit", "min", "max",
+                "description", "declaredType", "nominal")  # fmt: skip
+
+
+def _same_variability(python, ours) -> bool:
+    """Equal, except the parameters the Python slaves re-read at every step (tunable there):
+    the C core refuses every parameter set after initialization, so they are fixed here."""
+    if python.variability == "tunable":
+        return ours.variability == "fixed"
+    return python.variability == ours.variability
 
 
 def _start(v) -> object:
@@ -87,6 +95,7 @@ def test_fmi2_model_description_is_the_python_editions(model_name, native_fmus, 
     for a, b in zip(theirs, mine, strict=True):
         for field in _SAME_FIELDS:
             assert getattr(a, field) == getattr(b, field), (a.name, field)
+        assert _same_variability(a, b), a.name
         assert a.type == b.type and _same_start(a, b), a.name
     # beyond the Python FMI 2.0 edition's variables: time, and the Model Exchange additions
     # of the plant (as the Python FMI 3.0 edition numbers them, compared below)
@@ -131,9 +140,10 @@ def test_fmi3_model_description_is_the_python_fmi3_editions(model_name, native_f
     python = fmpy.read_model_description(str(built_fmus3[model_name]))
     assert [v.name for v in ours.modelVariables] == [v.name for v in python.modelVariables]
     for a, b in zip(python.modelVariables, ours.modelVariables, strict=True):
-        for field in ("valueReference", "type", "causality", "variability", "initial", "unit",
-                      "min", "max", "description"):  # fmt: skip
+        for field in ("valueReference", "type", "causality", "initial", "unit", "min", "max",
+                      "description", "nominal"):  # fmt: skip
             assert getattr(a, field) == getattr(b, field), (a.name, field)
+        assert _same_variability(a, b), a.name
         assert _same_start(a, b), a.name
         assert (a.derivative and a.derivative.name) == (b.derivative and b.derivative.name)
     for part in ("outputs", "derivatives", "eventIndicators", "initialUnknowns"):

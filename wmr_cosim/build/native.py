@@ -131,6 +131,7 @@ class Variable:
     max: float | None
     depends_on: tuple[str, ...] = ()
     derivative_of: str | None = None
+    nominal: float | None = None  # the port's (inputs and outputs; component_core)
 
 
 def _slave_class(model_name: str) -> type:
@@ -156,7 +157,7 @@ def variables(model_name: str) -> list[Variable]:
         kind = "String" if p.string else ("Integer" if p.integer else "Real")
         out.append(
             Variable(vr, p.name, kind, p.causality, p.unit, p.description, p.start, p.min,
-                     p.max, tuple(p.depends_on))
+                     p.max, tuple(p.depends_on), nominal=p.nominal)
         )  # fmt: skip
     # then as the Python FMI 3.0 edition numbers them: time, the derivatives, the indicators
     out.append(
@@ -296,6 +297,8 @@ def _default_experiment(model_name: str) -> ET.Element:
 
 def _variability(v: Variable) -> str:
     if v.causality == "parameter":
+        # the C core refuses every parameter set after initialization (wmr_core.c), so no
+        # parameter is tunable here, unlike the Python editions' Port.tunable ones
         return "fixed"
     return "discrete" if v.kind in ("Integer", "String") else "continuous"
 
@@ -374,6 +377,8 @@ def model_description_fmi2(model_name: str, token: str, sources: Iterable[str]) 
             )
         if v.kind == "Real" and v.unit:
             typed["unit"] = v.unit
+        if v.kind == "Real" and v.nominal is not None:
+            typed["nominal"] = repr(float(v.nominal))
         for bound in ("min", "max"):
             value = getattr(v, bound)
             if value is not None:
@@ -470,6 +475,8 @@ def model_description_fmi3(model_name: str, token: str) -> bytes:
             attrib["derivative"] = str(vr_of[v.derivative_of])
         if v.kind == "Real" and v.unit:
             attrib["unit"] = v.unit
+        if v.kind == "Real" and v.nominal is not None:
+            attrib["nominal"] = repr(float(v.nominal))
         for bound in ("min", "max"):
             value = getattr(v, bound)
             if value is not None:
