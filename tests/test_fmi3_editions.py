@@ -68,7 +68,9 @@ def test_model_description_is_valid_and_as_complete_as_the_fmi2_edition(
             if expected is not None:
                 assert float(got) == expected, (port.name, bound)
         if port.causality == "parameter":
-            assert var.variability == "fixed" and var.initial == "exact"
+            # tunable where the slave re-reads the parameter at every step (Port.tunable)
+            assert var.variability == ("tunable" if port.tunable else "fixed"), port.name
+            assert var.initial == "exact", port.name
             expected_start = port.start if port.string else float(port.start)
             got_start = var.start if port.string else float(var.start)
             assert got_start == expected_start, port.name
