@@ -379,6 +379,7 @@ def test_ecos_runs_our_fmus_in_proxy_processes_with_the_host_env(
     proxyfmu = shutil.copy(shipped, tmp_path / "bin" / "proxyfmu")
     os.chmod(proxyfmu, os.stat(proxyfmu).st_mode | stat.S_IXUSR)
     monkeypatch.setenv("PATH", f"{tmp_path / 'bin'}{os.pathsep}{os.environ['PATH']}")
+    monkeypatch.chdir(tmp_path)  # each proxyfmu writes logs/INSTANCE.txt in the working folder
     folder = proxy_ssp(exports["fig4"], tmp_path / "proxied")
     sockets = Path(tempfile.gettempdir())
     before = set(sockets.glob("*_*-*-*-*-*"))  # proxyfmu leaves /tmp/INSTANCE_UUID behind
@@ -399,6 +400,7 @@ def test_ecos_runs_our_fmus_in_proxy_processes_with_the_host_env(
         done = subprocess.run(
             [sys.executable, "-c", attempt, str(folder)],
             env=clean_environment(),
+            cwd=tmp_path,
             capture_output=True,
             text=True,
             timeout=120,
@@ -412,6 +414,7 @@ def test_ecos_runs_our_fmus_in_proxy_processes_with_the_host_env(
         for left in set(sockets.glob("*_*-*-*-*-*")) - before:
             if left.name.split("_")[0] in ("plant", "motor", "path"):
                 shutil.rmtree(left, ignore_errors=True) if left.is_dir() else left.unlink()
+    assert (tmp_path / "logs" / "plant.txt").is_file()  # proxyfmu's log, in the working folder
     in_process = run_ecos(ecospy, exports["fig4"], STATES, steps)
     assert theirs["plant.x"][-1] > 0.08  # it drove 0.5 s
     for name in STATES:

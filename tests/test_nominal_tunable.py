@@ -17,13 +17,13 @@ from pathlib import Path
 
 import fmpy
 import pytest
-from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 
 from wmr_components.component_core import NOMINAL_SIGNALS
 from wmr_components.motor_control.slave import PORTS as MOTOR_PORTS
 from wmr_components.path_controller.slave import PORTS as PATH_PORTS
+from wmr_components.pure_pursuit.slave import PORTS as PURSUIT_PORTS
 
 H = 1e-3  # s
 
@@ -42,11 +42,12 @@ def test_every_signal_has_its_nominal_and_tunable_is_declared(edition, built_fmu
                 continue
             assert v.nominal is not None, f"{name}.{v.name}"
             assert float(v.nominal) == NOMINAL_SIGNALS[v.name], f"{name}.{v.name}"
-    for name, ports in (("MotorControl", MOTOR_PORTS), ("PathController", PATH_PORTS)):
+    for name, ports in (("MotorControl", MOTOR_PORTS), ("PathController", PATH_PORTS),
+                        ("PurePursuit", PURSUIT_PORTS)):  # fmt: skip
         md = fmpy.read_model_description(str(fmus[name]))
         declared = {v.name for v in md.modelVariables if v.variability == "tunable"}
         assert declared == {p.name for p in ports if p.tunable}, name
-        assert declared  # each of the two has some
+        assert declared  # each has some
 
 
 def test_nominals_are_the_scenarios_magnitudes(fig4_result):
@@ -121,9 +122,8 @@ class Slave:
             self.fmu.doStep(self.t * H, H)  # t_k = k h, counted
             self.t += 1
 
-    def close(self, fatal: bool = False) -> None:
-        if not fatal:
-            self.fmu.terminate()
+    def close(self) -> None:
+        self.fmu.terminate()
         self.fmu.freeInstance()
         shutil.rmtree(self.dir, ignore_errors=True)
 
@@ -139,7 +139,7 @@ def slaves(built_fmus) -> Iterator:
 
     yield make
     for slave in opened:
-        slave.close(fatal=getattr(slave, "fatal", False))
+        slave.close()
 
 
 # a moving robot, heading error and steering demand: both motor loops work
@@ -202,12 +202,24 @@ def test_a_fixed_parameter_set_after_initialization_is_ignored_with_a_warning(
     assert path.get("alpha_ref", "v_ref") == twin.get("alpha_ref", "v_ref")
 
 
-def test_a_bad_value_of_a_tunable_parameter_is_refused(slaves):
-    motor = slaves("MotorControl", "motor")
-    motor.step(2, **MOTOR_INPUTS)
-    with pytest.raises(FMICallException, match="fatal"):
-        motor.set(kv=-1.0)  # eq. (7) needs kv > 0
-    motor.fatal = True  # pythonfmu reports the exception as fmi2Fatal: only free it now
+def test_a_bad_value_of_a_tunable_parameter_is_refused():
+    """On the slave class itself (what the FMU runs): through an FMU the ValueError becomes
+    fmi2Fatal (measured with fmpy), after which pythonfmu instances are not safe to call
+    again, so the test does not make the FMU fail."""
+    from wmr_components.motor_control.slave import MotorControl
+
+    motor = MotorControl(instance_name="motor")
+    for name, value in MOTOR_INPUTS.items():
+        setattr(motor, name, value)
+    motor.exit_initialization_mode()
+    motor.do_step(0.0, H)
+    with pytest.raises(ValueError, match="kv = -1.0: must be > 0"):
+        motor._set_port("kv", -1.0)  # eq. (7) needs kv > 0
+    assert motor.kv == 30.0  # the old value stays
+    motor._set_port("kv", 20.0)
+    assert motor.kv == 20.0
+    motor._set_port("steer_mode", 1)  # fixed: ignored (logged as a warning)
+    assert motor.steer_mode == 0
 
 
 def test_fmi3_edition_tunes_the_same_parameters(built_fmus3):

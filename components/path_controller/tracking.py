@@ -237,8 +237,18 @@ def path_errors(
 #: Parameters every follower has besides the path: the wheelbase, cruise speed, limit.
 FOLLOWER_PORTS: tuple[Port, ...] = (
     Port("l", "parameter", "m", "wheelbase l (R to the front axle)", 0.16, min=0.0),
-    Port("v_cruise", "parameter", "m/s", "commanded speed v_ref", 0.167),
-    Port("alpha_max", "parameter", "rad", "steering command limit", 0.5, min=0.0, max=1.4),
+    # re-read at every output (Follower._compute_outputs): tunable
+    Port("v_cruise", "parameter", "m/s", "commanded speed v_ref", 0.167, tunable=True),
+    Port(
+        "alpha_max",
+        "parameter",
+        "rad",
+        "steering command limit",
+        0.5,
+        min=0.0,
+        max=1.4,
+        tunable=True,
+    ),
     Port("line_x", "parameter", "m", "x of a point on the reference line", 0.0),
     Port("line_y", "parameter", "m", "y of a point on the reference line", 0.0),
     Port("line_heading", "parameter", "rad", "heading theta_r of the reference line", 0.0),
@@ -277,12 +287,15 @@ class PathFollower(ComponentSlave):
         raise NotImplementedError
 
     # -- shared ----------------------------------------------------------------------------
-    def _setup(self) -> None:
+    def _check_tunable(self) -> None:
         for name in ("l", "alpha_max"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(
                     f"{self.modelName}: parameter {name} = {getattr(self, name)!r}: must be > 0"
                 )
+
+    def _setup(self) -> None:
+        self._check_tunable()
         self._check_gains()
         self._path = make_path(self.modelName, self)
         self._trackers = {name: Tracker(self._path) for name in self._points()}
