@@ -100,6 +100,8 @@ NOMINAL_SIGNALS: dict[str, float] = {
     # motors
     "u_drive": 2.0,  # V, cruising at 0.167 m/s takes 2.1 V (Fig. 4)
     "u_steer": 10.0,  # V, Fig. 3's step peaks at 15 V, Fig. 4's start at the 24 V limit
+    "u_drive_cmd": 2.0,  # V, the motor control's u_drive (CurrentLimiter's input)
+    "u_steer_cmd": 10.0,  # V, the motor control's u_steer
     "i_drive": 2.0,  # A, 1.5 A cruising (Fig. 4)
     "i_steer": 2.0,  # A, Fig. 3's step peaks at 2.5 A
     "load_force": 10.0,  # N, scenarios/load_step.toml's 15 N step

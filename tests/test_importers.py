@@ -405,8 +405,12 @@ def test_ecos_runs_our_fmus_in_proxy_processes_with_the_host_env(
             text=True,
             timeout=120,
         )
-        assert done.returncode == 3, done.stdout + done.stderr
-        assert "Unable to create/bind proxyfmu process" in done.stdout
+        said = done.stdout + done.stderr
+        # the child exits with status 1; Ecos then raises (our exit status 3) or, sometimes,
+        # aborts the process itself ("std::future_error: Promise already satisfied")
+        assert done.returncode != 0, said
+        assert "returned with status 1. Unable to bind" in said, said
+        assert done.returncode == 3 or "std::future_error" in said, said
         for name, value in hostenv.host_environment("Linux").as_dict().items():
             monkeypatch.setenv(name, value)
         theirs = run_ecos(ecospy, folder, STATES, steps)

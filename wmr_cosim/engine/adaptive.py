@@ -42,6 +42,7 @@ from wmr_cosim.engine.algorithms import (
 )
 from wmr_cosim.engine.instance import HotCalls, Instance
 from wmr_cosim.engine.master import CoSimulation
+from wmr_cosim.engine.model_description import element_count, interface_type, nominal_of
 from wmr_cosim.engine.options import (
     ESTIMATORS,
     FIXED_STEP_ALGORITHMS,
@@ -281,16 +282,24 @@ class Adaptive(Algorithm):
     def check_capabilities(self, plan: Plan) -> None:
         """Refuse instances that cannot be rolled back or stepped with a varying step."""
         for ip in plan.instances:
-            cs = ip.md.coSimulation
+            # a model-exchange instance is integrated by the master: any step will do, but
+            # its FMU must still be able to roll back
+            cs = interface_type(ip.md, ip.interface)
             what = f"instance '{ip.name}' ({ip.spec.fmu.name})"
+            get_set = (
+                "fmi3GetFMUState/fmi3SetFMUState" if ip.fmi3 else "fmi2GetFMUstate/fmi2SetFMUstate"
+            )
+            variable_step = ip.interface == "model-exchange" or bool(
+                cs.canHandleVariableCommunicationStepSize
+            )
             if not cs.canGetAndSetFMUstate:
                 raise SetupError(
-                    f"adaptive stepping rolls rejected steps back with fmi2GetFMUstate/"
-                    f"fmi2SetFMUstate, but {what} declares canGetAndSetFMUstate=false; "
+                    f"adaptive stepping rolls rejected steps back with {get_set}, but {what} "
+                    "declares canGetAndSetFMUstate=false; "
                     "run this system with a fixed step (algorithm 'gauss-seidel' or 'jacobi')",
                     field="algorithm",
                 )
-            if ip.name not in self.grid.periods and not cs.canHandleVariableCommunicationStepSize:
+            if ip.name not in self.grid.periods and not variable_step:
                 raise SetupError(
                     f"adaptive stepping varies the communication step, but {what} declares "
                     "canHandleVariableCommunicationStepSize=false; run this system with a "
@@ -324,10 +333,11 @@ class Adaptive(Algorithm):
         owner: dict[int, tuple[Any, Any]] = {}  # slot -> (instance plan, variable)
         for ip in plan.instances:
             slot = ip.first_slot
-            for kind in ("Real", "Integer", "Boolean"):
+            for kind in ip.reads:  # the plan's layout: one slot per element
                 for v in ip.reads[kind]:
-                    owner[slot] = (ip, v)
-                    slot += 1
+                    for _ in range(element_count(v)):
+                        owner[slot] = (ip, v)
+                        slot += 1
         position = {name: i for i, name in enumerate(plan.order)}
         doubling = self.settings.estimator == "doubling"
         jacobi = self.settings.base_algorithm == "jacobi"
@@ -367,11 +377,11 @@ class Adaptive(Algorithm):
                             reevaluate.add(src_ip.name)
                         slots.append(feed.slot)
                         names.append(name)
-                        nominal.append(given.get(name, _nominal(v)))
+                        nominal.append(given.get(name, nominal_of(v)))
                     elif feed.source is not None and not doubling:
                         name = f"{ip.name}.{feed.var.name}"
                         sources.append((name, feed.source))
-                        nominal.append(given.get(name, _nominal(feed.var)))
+                        nominal.append(given.get(name, nominal_of(feed.var)))
         self.signal_names = names + [name for name, _src in sources]
         unknown = sorted(set(given) - set(self.signal_names) - set(self.unmeasured))
         if unknown:
@@ -436,7 +446,7 @@ class Adaptive(Algorithm):
                 for hot in again
                 for slot in range(
                     hot.instance.plan.first_slot,
-                    hot.instance.plan.first_slot + sum(map(len, hot.instance.plan.reads.values())),
+                    hot.instance.plan.first_slot + hot.instance.plan.n_slots,
                 )
             ],
             dtype=np.intp,
@@ -663,18 +673,6 @@ def _is_jump(tried: list[tuple[int, float]], n_h: int, err: float, exponent: flo
     order = math.log(err_prev / err) / math.log(n_prev / n_h)
     expected = 1.0 / exponent
     return order < 0.5 * (1.0 + expected) if expected > 1.0 else False
-
-
-def _nominal(var: Any) -> float:
-    """The nominal attribute of a variable (or of its declared type), else 1."""
-    for text in (getattr(var, "nominal", None), getattr(var.declaredType, "nominal", None)):
-        try:
-            value = abs(float(text))
-        except (TypeError, ValueError):
-            continue
-        if math.isfinite(value) and value > 0:
-            return value
-    return 1.0
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,10 +1,14 @@
-"""The co-simulation master: runs FMI 2.0 co-simulation FMUs connected output -> input.
+"""The co-simulation master: runs FMI 2.0 and 3.0 FMUs connected output -> input.
+
+Co-simulation FMUs step themselves; model-exchange FMUs are integrated between communication
+points by :mod:`wmr_cosim.engine.model_exchange`; both look alike to the algorithms.
 
 It knows nothing about the models it runs. :meth:`CoSimulation.check` plans the run
 (:mod:`wmr_cosim.engine.plan`: model descriptions, parameters, connections, sources,
 recording, time grid, execution order) without loading anything. :meth:`CoSimulation.run`
 extracts each FMU into one temporary folder (always removed; unsafe archives are refused),
-instantiates all, calls ``fmi2SetupExperiment(t0)`` (no stop time: the FMU's own ``t + h`` may
+instantiates all, calls ``fmi2SetupExperiment(t0)`` (FMI 3.0: the start time goes with
+``fmi3EnterInitializationMode``; no stop time: the FMU's own ``t + h`` may
 land a rounding error past it), sets start values of variables with ``initial="approx"``,
 enters initialization mode, sets the other parameters and start values, exits it; then reads
 every instance's outputs and, in execution order, sets each instance's inputs and reads its
@@ -39,7 +43,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from fmpy.fmi2 import fmi2False
 
 from wmr_cosim.engine.algorithms import (
     Algorithm,
@@ -53,6 +56,7 @@ from wmr_cosim.engine.instance import (
     format_time,
     guard_pythonfmu_module,
 )
+from wmr_cosim.engine.instances import make_instance
 from wmr_cosim.engine.model_description import unused_at_run_time
 from wmr_cosim.engine.options import FIXED_STEP_ALGORITHMS, FMU_LOGGING
 from wmr_cosim.engine.plan import (
@@ -207,6 +211,25 @@ class CoSimulation:
         """Instance names in the order Gauss-Seidel steps them (:mod:`wmr_cosim.engine.graph`)."""
         return self._plan()[0].order
 
+    def instance_kinds(self) -> dict[str, tuple[str, str]]:
+        """Instance name -> (FMI version, interface), as the run would load it.
+
+        Also for a system the run would refuse for an algebraic loop (``info`` lists it).
+        """
+        n_steps, record_every = check_time_grid(
+            self.start_time, self.stop_time, self.base_step, self.record_interval
+        )
+        plan = make_plan(
+            self.instances,
+            self.connections,
+            self.sources,
+            self.record,
+            n_steps,
+            record_every,
+            allow_loops=True,
+        )
+        return {ip.name: (str(ip.md.fmiVersion), ip.interface) for ip in plan.instances}
+
     def _algorithm(self) -> Algorithm:
         if isinstance(self.algorithm, Algorithm):
             return self.algorithm
@@ -229,7 +252,13 @@ class CoSimulation:
                 field="fmu_logging",
             )
         plan = make_plan(
-            self.instances, self.connections, self.sources, self.record, n_steps, record_every
+            self.instances,
+            self.connections,
+            self.sources,
+            self.record,
+            n_steps,
+            record_every,
+            allow_loops=algorithm.solves_loops,
         )
         algorithm.check(plan)
         return plan, algorithm
@@ -254,22 +283,8 @@ class CoSimulation:
             if self.output_csv is not None:
                 writer = RowWriter(self.output_csv, plan.record_names, **columns)
             self._instantiate(plan, tmp, slaves)  # fills slaves as it goes, for cleanup
-            state = self._initialize(plan, slaves, recorder)
-            by_name = {s.name: s for s in slaves}
-            algorithm.run(
-                RunContext(
-                    plan=plan,
-                    instances=[by_name[name] for name in plan.order],
-                    state=state,
-                    state_c=slaves[0].state_c,
-                    recorder=recorder,
-                    writer=writer,
-                    start_time=self.start_time,
-                    base_step=self.base_step,
-                    progress=self.progress,
-                    real_time=self.real_time,
-                )
-            )
+            ctx = self._initialize(plan, slaves, recorder, writer, algorithm)
+            algorithm.run(ctx)
             t_end = float(recorder.rows[recorder.count - 1, 0])  # earlier if an FMU ended it
             self.termination = _termination(slaves, t_end)
             errors = [e for e in (s.shutdown(t_end) for s in slaves) if e is not None]
@@ -329,6 +344,10 @@ class CoSimulation:
         elif detail:
             log.error("run stopped by %s; %s", type(exc).__name__, detail)
 
+    def _duration(self) -> float:
+        """stop_time - start_time [s] (a model-exchange instance's default max step is 1/50)."""
+        return float(self.stop_time - self.start_time)
+
     def _instantiate(self, plan: Plan, tmp: Path, slaves: list[Instance]) -> None:
         unzipped: dict[Path, Path] = {}
         for k, ip in enumerate(plan.instances):
@@ -341,45 +360,62 @@ class CoSimulation:
                     raise FMULoadError(
                         f"cannot extract the FMU: {exc.reason}", path=ip.spec.fmu
                     ) from exc
-            slave = Instance(ip, self.base_step)
+            slave = make_instance(ip, self.base_step, self._duration())
             slaves.append(slave)
             slave.load(unzipped[path], self.fmu_logging)
 
-    def _initialize(self, plan: Plan, slaves: list[Instance], recorder: Recorder) -> np.ndarray:
-        """Initialize all instances, propagate at t0, record the first row; return the state.
+    def _initialize(
+        self,
+        plan: Plan,
+        slaves: list[Instance],
+        recorder: Recorder,
+        writer: RowWriter | None,
+        algorithm: Algorithm,
+    ) -> RunContext:
+        """Initialize all instances, propagate at t0, record the first row; return the run.
 
-        The state holds time (slot 0) and every value read from the FMUs; their output
-        buffers are views into it.
+        The value array holds time (slot 0) and every value read from the FMUs; their output
+        buffers are views into it. The algorithm's :meth:`~Algorithm.initialize` runs while
+        every instance is still in initialization mode, its parameters set.
         """
         t0 = self.start_time
         state = np.zeros(plan.n_slots)
         state_c = (ctypes.c_double * plan.n_slots).from_buffer(state)
         for slave in slaves:
             slave.allocate(state, state_c)
+        by_name = {s.name: s for s in slaves}
+        ctx = RunContext(
+            plan=plan,
+            instances=[by_name[name] for name in plan.order],
+            state=state,
+            state_c=state_c,
+            recorder=recorder,
+            writer=writer,
+            start_time=t0,
+            base_step=self.base_step,
+            progress=self.progress,
+            real_time=self.real_time,
+        )
         for slave in slaves:
-            slave.call("fmi2SetupExperiment", t0, fmi2False, 0.0, t0, fmi2False, 0.0)
+            slave.setup_experiment(t0)
             for v, value in slave.plan.params_before_init:
                 slave.set_value(v, value, t0)
         for slave in slaves:
-            slave.call("fmi2EnterInitializationMode", t0)
-            slave.lifecycle = "initializing"
+            slave.enter_initialization(t0)
             for v, value in slave.plan.params_in_init:
                 slave.set_value(v, value, t0)
+        algorithm.initialize(ctx)
         for slave in slaves:
-            slave.call("fmi2ExitInitializationMode", t0)
-            slave.lifecycle = "initialized"
+            slave.exit_initialization(t0)
         # Initial propagation: read everything once so inputs fed "backwards" (from instances
         # later in the order, which never feed a direct feedthrough) get a value, then go in
         # execution order so feedthrough chains settle at t0.
         for slave in slaves:
             exchange(slave.hot, t0, slave.state_c, inputs=False)
-        by_name = {s.name: s for s in slaves}
-        for name in plan.order:
-            exchange(by_name[name].hot, t0, state_c)
-        state[0] = t0
-        np.take(state, plan.record_slots, out=recorder.rows[0], mode="clip")
-        recorder.count = 1
-        return state
+        for slave in ctx.instances:
+            exchange(slave.hot, t0, state_c)
+        ctx.record(t0)
+        return ctx
 
 
 def _termination(slaves: Sequence[Instance], t_end: float) -> Termination | None:

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from wmr_cosim import build
+from wmr_cosim.engine.solver_options import SolverSettings
 from wmr_cosim.engine.sources import Source
 from wmr_cosim.errors import ScenarioError
 
@@ -35,6 +36,10 @@ class InstanceConfig:
     # which build of our component (see wmr_cosim.build.fmu_path); only for component names
     edition: str = "python"
     fmi_version: str = "2.0"
+    # "co-simulation" or "model-exchange" (None: co-simulation where the FMU has it)
+    interface: str | None = None
+    # the integrator of a model-exchange instance (None: the engine's defaults)
+    solver: SolverSettings | None = None
 
     @property
     def component(self) -> str | None:
@@ -84,6 +89,8 @@ class Scenario:
     plots: list[str] = field(default_factory=list)
     # [scenario.adaptive]: wmr_cosim.engine.adaptive.AdaptiveSettings (None: its defaults)
     adaptive: Any = None
+    # [scenario.loops]: wmr_cosim.engine.options.LoopSettings (None: loops are refused)
+    loops: Any = None
 
     def with_overrides(self, overrides: dict[str, Any]) -> Scenario:
         """A copy with ``instance.variable`` parameter/start values changed.
@@ -189,12 +196,26 @@ class Scenario:
                 fmu=paths[i.name],
                 step_multiple=i.step_multiple,
                 parameters={i.ports.get(k, k): v for k, v in i.parameters.items()},
+                interface=i.interface,
+                solver=i.solver,
             )
             for i in self.instances.values()
         ]
         make: Any = CoSimulation
         extra: dict[str, Any] = {}
-        if (algorithm or self.algorithm) == "adaptive":
+        if self.loops is not None and self.loops.active:
+            if (algorithm or self.algorithm) == "adaptive":
+                raise ScenarioError(
+                    "loops are solved within a fixed-step algorithm ('gauss-seidel' or "
+                    "'jacobi'), not with algorithm 'adaptive'",
+                    field="loops.solver",
+                )
+            from wmr_cosim.engine.loops import LoopCoSimulation
+
+            make = LoopCoSimulation
+            nominal = {fmu_name(k): v for k, v in self.loops.nominal.items()}
+            extra["loops"] = replace(self.loops, nominal=nominal)
+        elif (algorithm or self.algorithm) == "adaptive":
             from wmr_cosim.engine.adaptive import AdaptiveCoSimulation, AdaptiveSettings
 
             if real_time is not None:
