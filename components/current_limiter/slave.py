@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..fmi_support import ComponentSlave, Port
+from ..fmi_support import ComponentSlave, Port, with_nominals
 from . import model
 
 PORTS: tuple[Port, ...] = (
@@ -26,8 +26,18 @@ PORTS: tuple[Port, ...] = (
         "steering motor voltage: u_steer_cmd - limit_gain * (current beyond current_limit_steer)",
         depends_on=("u_steer_cmd", "i_steer"),
     ),
-    Port("current_limit_drive", "parameter", "A", "drive current limit", 5.0, min=0.0),
-    Port("current_limit_steer", "parameter", "A", "steering current limit", 1.0, min=0.0),
+    Port(
+        "current_limit_drive", "parameter", "A", "drive current limit", 5.0, min=0.0, tunable=True
+    ),
+    Port(
+        "current_limit_steer",
+        "parameter",
+        "A",
+        "steering current limit",
+        1.0,
+        min=0.0,
+        tunable=True,
+    ),
     Port(
         "limit_gain",
         "parameter",
@@ -35,8 +45,10 @@ PORTS: tuple[Port, ...] = (
         "voltage pulled back per ampere beyond the limit, V/A (large: a hard limit)",
         1.0e6,
         min=0.0,
+        tunable=True,
     ),
 )
+PORTS = with_nominals(PORTS)  # nominal magnitudes of the signals (component_core)
 
 
 class CurrentLimiter(ComponentSlave):
@@ -50,8 +62,12 @@ class CurrentLimiter(ComponentSlave):
     DEFAULT_STOP_TIME = 1.0
     DEFAULT_STEP = 1e-3
 
-    def _setup(self) -> None:
+    def _check_tunable(self) -> None:
+        # every parameter is read again at each output (_compute_outputs): all are tunable
         self._require_nonnegative("current_limit_drive", "current_limit_steer", "limit_gain")
+
+    def _setup(self) -> None:
+        self._check_tunable()
 
     def _compute_outputs(self) -> dict[str, float]:
         return {
