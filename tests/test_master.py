@@ -764,3 +764,29 @@ def test_cffi_and_ctypes_calls_give_bit_identical_runs(fmus, monkeypatch, algori
         np.testing.assert_array_equal(fast[name], slow[name], err_msg=name)
     if algorithm == "gauss-seidel":  # and it is the recursion of the test above
         np.testing.assert_allclose(fast["integ.x"], (1 - 2.0 * 0.01) ** np.arange(101), rtol=1e-12)
+
+
+def test_a_run_whose_rows_would_not_fit_in_memory_says_so_before_it_starts(
+    fmus, monkeypatch, caplog
+):
+    """The result keeps every row (docs/reliability.md, Memory): the run says what that costs."""
+    import wmr_cosim.engine.master as master
+
+    def system(stop_time: float) -> CoSimulation:
+        return CoSimulation(
+            [spec("integ", fmus["integrator"], x0=1.0), spec("gain", fmus["gain"], k=-2.0)],
+            [conn("integ.x", "gain.u"), conn("gain.y", "integ.u")],
+            stop_time=stop_time,
+            base_step=0.01,
+        )
+
+    # 101 rows of time and the 2 outputs: 2424 bytes; a threshold just below it warns
+    assert master.recorded_bytes(system(1.0)._plan()[0]) == 101 * 3 * 8
+    monkeypatch.setattr(master, "MEMORY_WARNING_BYTES", 101 * 3 * 8 - 1)
+    with caplog.at_level(logging.WARNING, logger="wmr_cosim.engine.master"):
+        system(1.0).run()
+    assert any("GiB kept in memory" in r.getMessage() for r in caplog.records)
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="wmr_cosim.engine.master"):
+        system(0.5).run()  # 51 rows: below the threshold, nothing said
+    assert not any("kept in memory" in r.getMessage() for r in caplog.records)

@@ -291,6 +291,7 @@ class CoSimulation:
             clashes = module_clash.clashes_in_process(ip.name, ip.spec.fmu, ip.modules)
             if clashes:
                 raise module_clash.ModuleClashError(clashes[0], path=ip.spec.fmu)
+        _warn_of_memory(plan, self.output_csv)
         self.termination = None
         columns = {"units": plan.record_units, "integer_names": plan.integer_names}
         recorder = Recorder(plan.record_names, plan.n_rows, **columns)
@@ -455,6 +456,35 @@ class CoSimulation:
             exchange(slave.hot, t0, state_c)
         ctx.record(t0)
         return ctx
+
+
+# A run whose recorded rows would hold more than this in memory is told so before it starts.
+MEMORY_WARNING_BYTES = 2 * 1024**3
+
+
+def recorded_bytes(plan: Plan) -> int:
+    """Memory the recorded rows of a complete run take: 8 bytes per value (time included)."""
+    return plan.n_rows * (len(plan.record_names) + 1) * 8
+
+
+def _warn_of_memory(plan: Plan, output_csv: Path | None) -> None:
+    """Say before the first step that the rows will not fit comfortably (docs/reliability.md).
+
+    The result keeps every recorded row in memory (the CSV is streamed besides); memory grows
+    with the rows computed, so a long run at a short record interval runs out of it late.
+    """
+    size = recorded_bytes(plan)
+    if size <= MEMORY_WARNING_BYTES:
+        return
+    log.warning(
+        "this run records %d rows of %d values: %.1f GiB kept in memory by the end%s; raise "
+        "record_interval or record fewer variables, or run with --isolate --memory-limit to "
+        "stop it cleanly (docs/reliability.md, Memory)",
+        plan.n_rows,
+        len(plan.record_names) + 1,
+        size / 1024**3,
+        f" (and streamed to {output_csv})" if output_csv is not None else "",
+    )
 
 
 def _termination(slaves: Sequence[Instance], t_end: float) -> Termination | None:
