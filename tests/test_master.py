@@ -769,7 +769,7 @@ def test_cffi_and_ctypes_calls_give_bit_identical_runs(fmus, monkeypatch, algori
 def test_a_run_whose_rows_would_not_fit_in_memory_says_so_before_it_starts(
     fmus, monkeypatch, caplog
 ):
-    """The result keeps every row (docs/reliability.md, Memory): the run says what that costs."""
+    """Every row is kept (docs/reliability.md, Memory): a long run says what that costs."""
     import wmr_cosim.engine.master as master
 
     def system(stop_time: float) -> CoSimulation:
@@ -785,8 +785,8 @@ def test_a_run_whose_rows_would_not_fit_in_memory_says_so_before_it_starts(
     monkeypatch.setattr(master, "MEMORY_WARNING_BYTES", 101 * 3 * 8 - 1)
     with caplog.at_level(logging.WARNING, logger="wmr_cosim.engine.master"):
         system(1.0).run()
-    assert any("GiB kept in memory" in r.getMessage() for r in caplog.records)
+    assert any("GiB by the end" in r.getMessage() for r in caplog.records)
     caplog.clear()
     with caplog.at_level(logging.WARNING, logger="wmr_cosim.engine.master"):
         system(0.5).run()  # 51 rows: below the threshold, nothing said
-    assert not any("kept in memory" in r.getMessage() for r in caplog.records)
+    assert not any("GiB by the end" in r.getMessage() for r in caplog.records)

@@ -206,3 +206,24 @@ def test_master_records_integer_boolean_enumeration_as_integers_with_units(stair
         "stair.phase": None,
     }
     assert result.integer_names == {"stair.counter", "stair.odd", "stair.phase"}
+
+
+def test_a_run_too_long_for_memory_records_into_a_memory_mapped_file(monkeypatch):
+    """Rows beyond the in-memory limit move to a memory-mapped file, exact and still growing."""
+    from wmr_cosim.engine import results
+
+    monkeypatch.setattr(results, "IN_MEMORY_ROWS_BYTES", 1024**2)  # 1 MiB instead of 256
+    recorder = results.Recorder(["a.x", "a.y", "a.z"], 10**9)  # 32 bytes a row
+    assert not isinstance(recorder.data, np.memmap)  # a run starts in memory
+    rows = recorder.rows
+    for k in range(100_000):  # 3.2 MB: past the limit
+        if k >= len(rows):
+            rows = recorder.grow()
+        rows[k] = (k * 0.1, k, 2 * k, 3 * k)
+        recorder.count = k + 1
+    assert isinstance(recorder.data, np.memmap)
+    assert len(recorder.data) < 2 * 100_000 + 4096  # it grows with the rows, not the run
+    result = recorder.result()
+    assert len(result) == 100_000
+    np.testing.assert_array_equal(result["a.z"], 3 * np.arange(100_000))
+    np.testing.assert_array_equal(result.time, np.arange(100_000) * 0.1)

@@ -468,18 +468,19 @@ def recorded_bytes(plan: Plan) -> int:
 
 
 def _warn_of_memory(plan: Plan, output_csv: Path | None) -> None:
-    """Say before the first step that the rows will not fit comfortably (docs/reliability.md).
+    """Say before the first step how much a long run records (docs/reliability.md, Memory).
 
-    The result keeps every recorded row in memory (the CSV is streamed besides); memory grows
-    with the rows computed, so a long run at a short record interval runs out of it late.
+    The result keeps every recorded row (beyond 256 MiB in a memory-mapped temporary file, see
+    :class:`~wmr_cosim.engine.results.Recorder`; the CSV is streamed besides): a run at a short
+    record interval needs that much space.
     """
     size = recorded_bytes(plan)
     if size <= MEMORY_WARNING_BYTES:
         return
     log.warning(
-        "this run records %d rows of %d values: %.1f GiB kept in memory by the end%s; raise "
-        "record_interval or record fewer variables, or run with --isolate --memory-limit to "
-        "stop it cleanly (docs/reliability.md, Memory)",
+        "this run records %d rows of %d values: %.1f GiB by the end, beyond 256 MiB in a "
+        "memory-mapped file in the temporary folder%s; raise record_interval or record fewer "
+        "variables if that is more than intended (docs/reliability.md, Memory)",
         plan.n_rows,
         len(plan.record_names) + 1,
         size / 1024**3,

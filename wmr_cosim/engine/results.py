@@ -20,6 +20,7 @@ import csv
 import io
 import json
 import os
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -273,6 +274,11 @@ def partial_path(path: Path) -> Path:
     return path.with_name(path.name + ".partial")
 
 
+#: Rows of a run that would take more than this (in bytes) are recorded into a memory-mapped
+#: file rather than into memory (:class:`Recorder`).
+IN_MEMORY_ROWS_BYTES = 256 * 1024**2
+
+
 class Recorder:
     """The rows the master records, in a float64 array that grows as the rows come.
 
@@ -280,7 +286,11 @@ class Recorder:
     ``numpy.take`` or ``memmove``. The array starts at :data:`_FIRST_ROWS` rows (or fewer) and
     doubles when full (:meth:`grow`), up to the ``n_rows`` the run can record: memory follows
     the rows computed, not the length of the run (a preallocated ``stop_time = 20000`` run at
-    1 ms needed 492 MB before its first step).
+    1 ms needed 492 MB before its first step). Once the rows outgrow
+    :data:`IN_MEMORY_ROWS_BYTES`, they move to a memory-mapped temporary file (removed from the
+    file system at once, gone with the last view of it) that keeps doubling: the operating
+    system keeps only the pages in use in memory and writes the rest to disk, so the run
+    length no longer sets the memory.
     """
 
     def __init__(
@@ -299,9 +309,17 @@ class Recorder:
         self.integer_names = tuple(integer_names)
 
     def _allocate(self, capacity: int) -> None:
-        data = np.full(capacity, np.nan, dtype=_dtype(self.names))
-        if getattr(self, "data", None) is not None:
-            data[: self.count] = self.data[: self.count]
+        dtype = _dtype(self.names)
+        old = getattr(self, "data", None)
+        if capacity * dtype.itemsize > IN_MEMORY_ROWS_BYTES:
+            # in a file the kernel pages in and out (unlinked at once); not filled with NaN,
+            # which would touch every page: rows past ``count`` are never shown
+            with tempfile.TemporaryFile(prefix="wmr_cosim_rows_") as backing:
+                data = np.memmap(backing, dtype=dtype, mode="w+", shape=(capacity,))
+        else:
+            data = np.full(capacity, np.nan, dtype=dtype)
+        if old is not None:
+            data[: self.count] = old[: self.count]
         self.data = data
         self.rows = data.view(np.float64).reshape(capacity, len(self.names))
 
@@ -318,6 +336,8 @@ class Recorder:
         meta: dict[str, Any] = {"units": self.units, "integer_names": self.integer_names}
         if self.count == len(self.data):
             return Result(self.data, **meta)
+        if isinstance(self.data, np.memmap):  # a run too long for memory: a view, no copy
+            return Result(self.data[: self.count], **meta)
         return Result(self.data[: self.count].copy(), **meta)
 
 
