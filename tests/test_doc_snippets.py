@@ -3,13 +3,18 @@
 Each ```python block of the page runs, in order, in a folder that holds ``fig4.ssp`` made by
 the command the page gives (``wmr-cosim export-ssp scenarios/paper_fig4.toml -o fig4.ssp``)
 and ``fmus/`` (the built FMUs, every edition),
-in this process (the FMUs' exit-time unload hook makes a fresh interpreter's exit status
-unreliable; the test session ends without it).
+in a child interpreter of their own (the recipes import the FMUs' modules from folders that
+fmpy, libcosim and Ecos extract and remove; in this process the master would then refuse to
+run those FMUs, rightly, since it cannot compare the code), which ends with ``os._exit`` after
+the last block (the FMUs' exit-time unload hook makes an interpreter's exit status unreliable).
 """
 
 from __future__ import annotations
 
+import json
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -48,13 +53,28 @@ def test_importing_recipes_run_as_written(tmp_path, monkeypatch, capsys, built_f
     except (ImportError, OSError) as exc:
         ecos_unusable = f"ecospy cannot be used here ({exc}); the Ecos recipe was not run"
     ran_ecos = False
+    blocks = []
     for k, block in enumerate(python_blocks(PAGE.read_text())):
         if "ecospy" in block:
             if ecos_unusable:
                 continue
             ran_ecos = True
-        exec(compile(block, f"{PAGE.name}, python block {k + 1}", "exec"), {})
-    out = capsys.readouterr().out
+        blocks.append((f"{PAGE.name}, python block {k + 1}", block))
+    driver = (
+        "import json, os, sys\n"
+        "for name, block in json.loads(sys.argv[1]):\n"
+        "    exec(compile(block, name, 'exec'), {})\n"
+        "sys.stdout.flush()\n"
+        "os._exit(0)\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", driver, json.dumps(blocks)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    out = done.stdout
     found = re.findall(r"x = (\S+) m, y = (\S+) m", out)  # libcosim's, then Ecos's
     assert len(found) == 1 + ran_ecos
     for x, y in found:
