@@ -183,7 +183,7 @@ def main() -> None:
     def c_chain(algorithm: str | Algorithm = "gauss-seidel") -> Any:
         names = [f"c{i}" for i in range(chain)]
         return CoSimulation(
-            [InstanceSpec(n, typed) for n in names],
+            [InstanceSpec(n, typed, unconnected_inputs=("f", "i8", "w", "b")) for n in names],
             [Connection(f"{a}.x", f"{b}.u") for a, b in itertools.pairwise(names)],
             sources={"c0.u": lambda t: 1.0},
             stop_time=STOP,

@@ -84,12 +84,26 @@ class RunContext:
     progress: bool
     real_time: float | None = None  # simulated s per wall-clock s (None: as fast as possible)
     _contiguous: bool = field(init=False, default=False)
+    # addresses of the memmove of a row, read once per recorder buffer (``.ctypes.data``
+    # costs about a microsecond, on the path of every recorded row)
+    _rows: Any = field(init=False, default=None)
+    _rows_addr: int = field(init=False, default=0)
+    _state_addr: int = field(init=False, default=0)
+    _row_bytes: int = field(init=False, default=0)
+    _rec_bytes: int = field(init=False, default=0)
 
     def __post_init__(self) -> None:
         # When the recorded columns are the first slots of the state in order (the default:
         # all outputs, all Real), a row is one memmove instead of a gather.
         slots = self.plan.record_slots
         self._contiguous = bool(np.array_equal(slots, np.arange(len(slots))))
+        self._state_addr = self.state.ctypes.data
+
+    def _remember(self, rows: np.ndarray) -> None:
+        self._rows = rows
+        self._rows_addr = rows.ctypes.data
+        self._row_bytes = rows.strides[0]
+        self._rec_bytes = 8 * rows.shape[1]
 
     def record(self, t: float) -> None:
         """Record the current values as the row of time ``t``.
@@ -97,18 +111,20 @@ class RunContext:
         Args:
             t: the time of the row [s].
         """
-        recorder, state = self.recorder, self.state
+        recorder = self.recorder
         count = recorder.count
         rows = recorder.rows
         if count >= len(rows):  # the recorder grows as the rows come; memmove can't check
             rows = recorder.grow()
-        state[0] = t
+        self.state[0] = t
         if self._contiguous:
+            if rows is not self._rows:
+                self._remember(rows)
             ctypes.memmove(
-                rows.ctypes.data + count * rows.strides[0], state.ctypes.data, 8 * rows.shape[1]
+                self._rows_addr + count * self._row_bytes, self._state_addr, self._rec_bytes
             )
         else:
-            np.take(state, self.plan.record_slots, out=rows[count], mode="clip")
+            np.take(self.state, self.plan.record_slots, out=rows[count], mode="clip")
         recorder.count = count + 1
 
 
@@ -245,47 +261,49 @@ class Algorithm:
         raise NotImplementedError
 
 
-def step_groups(
-    groups: Sequence[Sequence[HotCalls]],
+def advance(
+    hots: Sequence[HotCalls],
     t: float,
     state_c: Any,
     full: bool,
     h: float = 0.0,
     no_set_prior: int = fmi2True,
-    step: bool = True,
     inputs: bool = True,
+    step: bool = True,
+    outputs: bool = True,
     ends: bool = False,
 ) -> HotCalls | None:
-    """One macro step from ``t``: per group, set every input, step every one, read every one.
+    """Instance after instance: set its inputs, step it, read its outputs (each as asked).
 
-    The one place where inputs are set (with the NaN check) and outputs read; the loops of
-    every algorithm come here. Each record is unpacked into locals (cheaper than attribute
-    access, on the path every instance takes every step).
+    The one place where inputs are set (with the NaN check) and outputs read; every algorithm
+    comes here, directly or through :func:`step_groups`. Gauss-Seidel is one call over the
+    due instances in order; Jacobi is one call that only sets inputs, then one that steps and
+    reads. Each record is unpacked once into locals (cheaper than attribute access, on the
+    path every instance takes every step).
 
     Args:
-        groups: the due instances in groups (Gauss-Seidel: one per instance; Jacobi: one).
-        t: the start of the step [s].
+        hots: the instances, in the order they are treated.
+        t: the start of the step [s] (sources are sampled at it).
         state_c: the value array (ctypes view).
         full: read every output (a row is recorded after this step), not only connected ones.
         h: the step [s] of instances whose ``step_size`` is 0 (a variable step).
         no_set_prior: ``noSetFMUStatePriorToCurrentPoint`` (fmi2False: may be rolled back).
-        step: False: only set the inputs and read the outputs at ``t`` (no ``fmi2DoStep``),
-            as at initialization or to evaluate direct feedthrough again.
-        inputs: False: set no inputs (only step and read).
-        ends: accept an FMU's request to end the run (a discard with ``fmi2Terminated``):
-            the step is completed for the others and that instance is returned at the end.
+        inputs: set the inputs.
+        step: call ``fmi2DoStep`` (False: set and read at ``t``, as at initialization or to
+            evaluate direct feedthrough again).
+        outputs: read the outputs.
+        ends: an ``fmi2Discard`` with which an FMU asks to end the run (``fmi2Terminated``)
+            is accepted: the others go on, and that instance is returned at the end.
 
     Returns:
         The instance whose ``fmi2DoStep`` returned discard, at once (None if none did); with
         ``ends``, an instance that asked to end the run (its ``terminated_at`` set), after the
-        step. Other statuses above warning raise through :meth:`Instance.check`.
+        others. Other statuses above warning raise through :meth:`Instance.check`.
     """
     ended = None
-    for group in groups:
-        for (inst, c, sr, ivr, nin, ibuf, copies, sources, gin,
-             _ds, _hh, _gr, _ovr, _nout, _obuf, _cvr, _cn, _gout) in group:  # fmt: skip
-            if not inputs:
-                break
+    for (inst, c, sr, ivr, nin, ibuf, copies, sources, gin,
+         ds, hh, gr, ovr, nout, obuf, cvr, cn, gout) in hots:  # fmt: skip
+        if inputs:
             if nin:
                 bad = 0.0  # v - v is 0.0 for finite v, NaN for NaN and inf
                 for j, k in copies:
@@ -304,17 +322,15 @@ def step_groups(
             if gin:
                 inst.set_generic_inputs(t)
         if step:
-            for hot in group:
-                status = hot[9](hot[1], t, hot[10] or h, no_set_prior)  # do_step(c, t, h, flag)
-                if status:
-                    if status == DISCARD:
-                        if ends and hot.instance.accept_termination(t):
-                            ended = hot
-                            continue
-                        return hot
-                    hot.instance.check(status, "fmi2DoStep", t)
-        for (inst, c, _sr, _ivr, _nin, _ibuf, _copies, _sources, _gin,
-             _ds, _hh, gr, ovr, nout, obuf, cvr, cn, gout) in group:  # fmt: skip
+            status = ds(c, t, hh or h, no_set_prior)
+            if status:
+                if status != DISCARD:
+                    inst.check(status, "fmi2DoStep", t)
+                elif ends and inst.accept_termination(t):
+                    ended = _record_of(hots, inst)
+                else:
+                    return _record_of(hots, inst)
+        if outputs:
             if not full:
                 ovr, nout = cvr, cn
             if nout:
@@ -323,6 +339,57 @@ def step_groups(
                     inst.check(status, "fmi2GetReal", t)
             if gout:
                 inst.read_generic_outputs(t)
+    return ended
+
+
+def _record_of(hots: Sequence[HotCalls], inst: Instance) -> HotCalls:
+    """The record of ``inst`` among ``hots`` (off the hot path: a discard or an end)."""
+    return next(hot for hot in hots if hot.instance is inst)
+
+
+def step_groups(
+    groups: Sequence[Sequence[HotCalls]],
+    t: float,
+    state_c: Any,
+    full: bool,
+    h: float = 0.0,
+    no_set_prior: int = fmi2True,
+    step: bool = True,
+    inputs: bool = True,
+    ends: bool = False,
+) -> HotCalls | None:
+    """One macro step from ``t``: per group, set every input, then step and read every one.
+
+    A group of one instance is Gauss-Seidel's unit; a group of several is Jacobi's (all
+    inputs from the values before the step). Built on :func:`advance`.
+
+    Args:
+        groups: the due instances in groups (Gauss-Seidel: one per instance; Jacobi: one).
+        t: the start of the step [s].
+        state_c: the value array (ctypes view).
+        full: read every output (a row is recorded after this step), not only connected ones.
+        h: the step [s] of instances whose ``step_size`` is 0 (a variable step).
+        no_set_prior: ``noSetFMUStatePriorToCurrentPoint`` (fmi2False: may be rolled back).
+        step: False: only set the inputs and read the outputs at ``t`` (no ``fmi2DoStep``),
+            as at initialization or to evaluate direct feedthrough again.
+        inputs: False: set no inputs (only step and read).
+        ends: accept an FMU's request to end the run (see :func:`advance`).
+
+    Returns:
+        As :func:`advance`: the instance that discarded (at once), or with ``ends`` one that
+        asked to end the run.
+    """
+    ended = None
+    for group in groups:
+        if len(group) > 1 and inputs and step:  # Jacobi: every input first
+            advance(group, t, state_c, full, h, no_set_prior, True, False, False)
+            bad = advance(group, t, state_c, full, h, no_set_prior, False, True, True, ends)
+        else:
+            bad = advance(group, t, state_c, full, h, no_set_prior, inputs, step, True, ends)
+        if bad is not None:
+            if not (ends and bad.instance.terminated_at is not None):
+                return bad
+            ended = bad
     return ended
 
 
@@ -385,9 +452,10 @@ class FixedStep(Algorithm):
         schedule = None
         if period <= _MAX_SCHEDULE:
             schedule = [
-                self.groups([h for h, m in zip(hots, multiples, strict=True) if k % m == 0])
+                [h for h, m in zip(hots, multiples, strict=True) if k % m == 0]
                 for k in range(period)
             ]
+        jacobi = self.name == "jacobi"
         plan = ctx.plan
         t0, h = float(ctx.start_time), float(ctx.base_step)
         n_steps, every = plan.n_steps, plan.record_every
@@ -404,12 +472,16 @@ class FixedStep(Algorithm):
                 t = t0 + n * h
                 recording = n + 1 == next_record
                 if schedule is not None:
-                    groups = schedule[n % period]
+                    due = schedule[n % period]
                 else:
-                    groups = self.groups(
-                        [hot for hot, m in zip(hots, multiples, strict=True) if n % m == 0]
+                    due = [hot for hot, m in zip(hots, multiples, strict=True) if n % m == 0]
+                if jacobi:  # every input from the values of t_n, then step and read each
+                    advance(due, t, state_c, recording, 0.0, fmi2True, True, False, False)
+                    bad = advance(
+                        due, t, state_c, recording, 0.0, fmi2True, False, True, True, True
                     )
-                bad = step_groups(groups, t, state_c, recording, ends=True)
+                else:  # Gauss-Seidel: each in execution order sets, steps and reads
+                    bad = advance(due, t, state_c, recording, 0.0, fmi2True, True, True, True, True)
                 if bad is not None:
                     if bad.instance.terminated_at is None:
                         bad.instance.check(DISCARD, "fmi2DoStep", t)  # raises FMUError
