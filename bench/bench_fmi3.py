@@ -31,6 +31,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from bench_fmi_cost import CallFloor  # the FMI 2.0 bare loop: SetReal, DoStep, GetReal
 from common import BUILD, HERE, build_bench_fmu, median_time, write_json
 
 from wmr_cosim.engine.algorithms import Algorithm, RunContext
@@ -71,31 +72,6 @@ def system(plant: Path, control: Path, algorithm: str | Algorithm = "gauss-seide
         record_interval=RECORD,
         algorithm=algorithm,
     )
-
-
-class BareLoop2(Algorithm):
-    """FMI 2.0: fmi2SetReal, fmi2DoStep, fmi2GetReal per instance and step; nothing else."""
-
-    name = "bare-fmi2"
-
-    def run(self, ctx: RunContext) -> None:
-        due = [
-            (s.step_multiple, h.component, h.set_real, h.in_vr, h.n_in, h.in_buf, h.in_copies,
-             h.do_step, h.step_size, h.get_real, h.conn_vr, h.n_conn, h.out_buf)
-            for s, h in ((s, s.hot) for s in ctx.instances)
-        ]  # fmt: skip
-        values = ctx.state_c
-        t0, h = ctx.start_time, ctx.base_step
-        for n in range(ctx.plan.n_steps):
-            t = t0 + n * h
-            for m, c, sr, ivr, nin, ibuf, copies, ds, hh, gr, ovr, nout, obuf in due:
-                if n % m:
-                    continue
-                for j, k in copies:
-                    ibuf[j] = values[k]
-                sr(c, ivr, nin, ibuf)
-                ds(c, t, hh, 1)
-                gr(c, ovr, nout, obuf)
 
 
 class BareLoop3(Algorithm):
@@ -196,7 +172,7 @@ def main() -> None:
         "c fmi3 master": c_chain,
         "c fmi3 bare": lambda: c_chain(BareLoop3()),
         "fmi2 master": lambda: system(*fmi2).run(),
-        "fmi2 bare": lambda: system(*fmi2, BareLoop2()).run(),
+        "fmi2 bare": lambda: system(*fmi2, CallFloor()).run(),
         "fmi3 master": lambda: system(*fmi3).run(),
         "fmi3 bare": lambda: system(*fmi3, BareLoop3()).run(),
         "me master": me_master,
@@ -225,7 +201,7 @@ def main() -> None:
         contenders.update(
             {
                 "fig4 fmi2 master": lambda: fig4("2.0"),
-                "fig4 fmi2 bare": lambda: fig4("2.0", BareLoop2()),
+                "fig4 fmi2 bare": lambda: fig4("2.0", CallFloor()),
                 "fig4 fmi3 master": lambda: fig4("3.0"),
                 "fig4 fmi3 bare": lambda: fig4("3.0", BareLoop3()),
                 "fig4 me master": lambda: fig4("3.0", me=True),
