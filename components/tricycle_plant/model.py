@@ -566,22 +566,34 @@ def max_stable_substep(p: PlantParameters, c: DerivedConstants) -> float:
         p: the vehicle's :class:`PlantParameters`.
         c: its lumped constants, :func:`derived_constants` of ``p``.
     """
-    j_drive = (c.m_rear + c.m_front) * p.wheel_radius**2 / p.gear_drive**2  # at the shaft
+    j_drive = _drive_inertia_at_shaft(p, c)
     rates = [
-        math.sqrt(p.stop_stiffness / c.steer_inertia),
-        p.stop_damping / c.steer_inertia,
-        p.coulomb_steer * p.gear_steer**2 / (p.friction_smoothing * c.steer_inertia),
-        p.coulomb_drive * p.gear_drive**2 / (p.friction_smoothing * c.m_rear * p.wheel_radius**2),
-        p.rolling_resistance * (c.normal_rear + c.normal_front) / (p.rolling_smoothing * c.m_rear),
+        *_mechanical_rates(p, c),
         # current <-> speed coupling through kt and ke (treated explicitly)
         math.sqrt(p.torque_constant_drive**2 / (p.inductance_drive * j_drive)),
         math.sqrt(
             p.torque_constant_steer**2 * p.gear_steer**2 / (p.inductance_steer * c.steer_inertia)
         ),
+    ]
+    return 0.25 / max(rates)
+
+
+def _drive_inertia_at_shaft(p: PlantParameters, c: DerivedConstants) -> float:
+    return (c.m_rear + c.m_front) * p.wheel_radius**2 / p.gear_drive**2
+
+
+def _mechanical_rates(p: PlantParameters, c: DerivedConstants) -> list[float]:
+    """The plant's fastest mechanical rates [1/s]: end stop, friction ramps, viscous damping."""
+    j_drive = _drive_inertia_at_shaft(p, c)
+    return [
+        math.sqrt(p.stop_stiffness / c.steer_inertia),
+        p.stop_damping / c.steer_inertia,
+        p.coulomb_steer * p.gear_steer**2 / (p.friction_smoothing * c.steer_inertia),
+        p.coulomb_drive * p.gear_drive**2 / (p.friction_smoothing * c.m_rear * p.wheel_radius**2),
+        p.rolling_resistance * (c.normal_rear + c.normal_front) / (p.rolling_smoothing * c.m_rear),
         p.viscous_steer * p.gear_steer**2 / c.steer_inertia,
         p.viscous_drive / j_drive,
     ]
-    return 0.25 / max(rates)
 
 
 @functools.lru_cache(maxsize=256)  # a run uses a handful of (rate, substep) pairs
@@ -860,17 +872,11 @@ def max_stable_substep_quasi_static(p: PlantParameters, c: DerivedConstants) -> 
         p: the vehicle's :class:`PlantParameters`.
         c: its lumped constants, :func:`derived_constants` of ``p``.
     """
-    j_drive = (c.m_rear + c.m_front) * p.wheel_radius**2 / p.gear_drive**2  # at the shaft
+    j_drive = _drive_inertia_at_shaft(p, c)
     rates = [
-        math.sqrt(p.stop_stiffness / c.steer_inertia),
-        p.stop_damping / c.steer_inertia,
-        p.coulomb_steer * p.gear_steer**2 / (p.friction_smoothing * c.steer_inertia),
-        p.coulomb_drive * p.gear_drive**2 / (p.friction_smoothing * c.m_rear * p.wheel_radius**2),
-        p.rolling_resistance * (c.normal_rear + c.normal_front) / (p.rolling_smoothing * c.m_rear),
+        *_mechanical_rates(p, c),
         p.torque_constant_drive**2 / (p.resistance_drive * j_drive),
         p.torque_constant_steer**2 * p.gear_steer**2 / (p.resistance_steer * c.steer_inertia),
-        p.viscous_steer * p.gear_steer**2 / c.steer_inertia,
-        p.viscous_drive / j_drive,
     ]
     return 0.25 / max(rates)
 
