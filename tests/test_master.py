@@ -732,16 +732,6 @@ def test_schedule_over_the_common_period_steps_each_instance_on_its_own_grid(fmu
         assert set(result[f"{name}.h_last"][1:]) == {m * 0.01}
 
 
-def test_schedule_fallback_for_long_common_periods_gives_the_same_run(fmus, monkeypatch):
-    import wmr_cosim.engine.algorithms as algorithms
-
-    scheduled = _two_rate_system(fmus).run()
-    monkeypatch.setattr(algorithms, "_MAX_SCHEDULE", 5)  # below the common period of 12
-    on_the_fly = _two_rate_system(fmus).run()
-    for name in scheduled.variables:
-        np.testing.assert_array_equal(on_the_fly[name], scheduled[name], err_msg=name)
-
-
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 def test_cffi_and_ctypes_calls_give_bit_identical_runs(fmus, monkeypatch, algorithm):
     import wmr_cosim.engine.instance as instance

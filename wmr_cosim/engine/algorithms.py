@@ -54,13 +54,14 @@ from wmr_cosim.engine.instance import DISCARD, HotCalls, Instance
 from wmr_cosim.engine.options import FIXED_STEP_ALGORITHMS
 from wmr_cosim.engine.plan import Plan
 from wmr_cosim.engine.results import Recorder, RowWriter
+from wmr_cosim.engine.unrolled import Steps
 
 log = logging.getLogger(__name__)
 
 PROGRESS_PERIOD = 0.1  # s of wall time between progress-bar updates
 REAL_TIME_SLACK = 0.05  # s of wall time a paced run may lag before it says it fell behind
 FLUSH_PERIOD = 1.0  # s of wall time between CSV flushes (the promise is at most 2 s)
-_MAX_SCHEDULE = 10_000  # longest common period of the step multiples given a per-phase list
+MAX_SPAN = 64  # most macro steps FixedStep runs before it looks at progress and pacing
 
 
 @dataclass
@@ -124,7 +125,8 @@ class RunContext:
                 self._rows_addr + count * self._row_bytes, self._state_addr, self._rec_bytes
             )
         else:
-            np.take(self.state, self.plan.record_slots, out=rows[count], mode="clip")
+            # the method, not np.take: its wrapper costs twice the gather
+            self.state.take(self.plan.record_slots, out=rows[count], mode="clip")
         recorder.count = count + 1
 
 
@@ -444,20 +446,11 @@ class FixedStep(Algorithm):
             else s.hot._replace(conn_vr=s.hot.out_vr, n_conn=s.hot.n_out)
             for s in ordered
         ]
-        multiples = [s.step_multiple for s in ordered]
-        # The groups due at each phase of the common period, so the loop needs no
-        # per-instance modulo test. Periods with no short common multiple fall back to
-        # groups built at each step.
-        period = math.lcm(*multiples)
-        schedule = None
-        if period <= _MAX_SCHEDULE:
-            schedule = [
-                [h for h, m in zip(hots, multiples, strict=True) if k % m == 0]
-                for k in range(period)
-            ]
-        jacobi = self.name == "jacobi"
         plan = ctx.plan
         t0, h = float(ctx.start_time), float(ctx.base_step)
+        steps = Steps(
+            hots, [s.step_multiple for s in ordered], self.name == "jacobi", t0, h, ctx.state_c
+        )
         n_steps, every = plan.n_steps, plan.record_every
         state_c = ctx.state_c
         record = ctx.record
@@ -465,44 +458,36 @@ class FixedStep(Algorithm):
         stop_after = n_steps  # earlier when an FMU asks to end the run
         chores = Housekeeping(ctx, n_steps, "step", "co-simulation")
         busy = chores.active
-        pending = interrupts.PENDING  # a SIGINT/SIGTERM noted during the step (interrupts.py)
+        # macro steps run between two returns to this loop (rows, progress, pacing, signals)
+        span = 1 if ctx.real_time is not None else MAX_SPAN
+        pending = interrupts.PENDING  # a SIGINT/SIGTERM noted during a step (interrupts.py)
         n1 = 0
         try:
-            for n in range(n_steps):
-                t = t0 + n * h
-                recording = n + 1 == next_record
-                if schedule is not None:
-                    due = schedule[n % period]
-                else:
-                    due = [hot for hot, m in zip(hots, multiples, strict=True) if n % m == 0]
-                if jacobi:  # every input from the values of t_n, then step and read each
-                    advance(due, t, state_c, recording, 0.0, fmi2True, True, False, False)
-                    bad = advance(
-                        due, t, state_c, recording, 0.0, fmi2True, False, True, True, True
-                    )
-                else:  # Gauss-Seidel: each in execution order sets, steps and reads
-                    bad = advance(due, t, state_c, recording, 0.0, fmi2True, True, True, True, True)
-                if bad is not None:
-                    if bad.instance.terminated_at is None:
-                        bad.instance.check(DISCARD, "fmi2DoStep", t)  # raises FMUError
-                    stop_after = _stop_step(ctx, bad.instance, n, stop_after)
+            while n1 < stop_after:
+                n_end = min(next_record, n1 + span)
+                recording = n_end == next_record
+                n1 = steps.run(n1, n_end, recording)
+                if steps.ended:  # an FMU asked to end the run in step n1 - 1
+                    n = n1 - 1
+                    recording = recording and n1 == n_end
+                    for instance in steps.ended:
+                        stop_after = _stop_step(ctx, instance, n, stop_after)
                     if stop_after == n:  # inside this step: no later common point
-                        _last_row(ctx, bad.instance, hots)
+                        _last_row(ctx, steps.ended[-1], hots)
                         break
-                    if stop_after == n + 1 and not recording:  # the last row: read it all
+                    if stop_after == n1 and not recording:  # the last row: read it all
                         for hot in hots:
-                            exchange(hot, t, state_c, full=True, inputs=False)
+                            exchange(hot, t0 + n * h, state_c, full=True, inputs=False)
                         recording = True
                     next_record = min(next_record, stop_after)
-                n1 = n + 1
+                elif n1 < n_end:  # a signal came during the step
+                    recording = False
                 if recording:
                     record(t0 + n1 * h)
                     next_record = n1 + every if n1 + every <= stop_after else stop_after
                 if busy:
                     chores.tick(n1, t0 + n1 * h)
-                if n1 >= stop_after:
-                    break
-                if pending:
+                if pending and n1 < stop_after:
                     interrupts.raise_pending()
         finally:
             chores.close(n1)  # n1: the last macro step completed

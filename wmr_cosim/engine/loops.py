@@ -85,7 +85,7 @@ log = logging.getLogger(__name__)
 #: whether it converged (1) or went on with a warning (0).
 LOOP_COLUMNS = ("time", "loop", "iterations", "evaluations", "residual", "converged")
 
-_MAX_SCHEDULE = 10_000  # as in FixedStep: the longest period of step multiples precomputed
+_MAX_SCHEDULE = 10_000  # the longest period of step multiples precomputed
 _FD_STEP = 1e-7  # relative finite-difference step of Newton's Jacobian (~ sqrt(eps))
 _MAX_HALVINGS = 12  # Newton's backtracking: at most 12 halvings of a step (to 1/4096)
 

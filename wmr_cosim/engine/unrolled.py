@@ -1,0 +1,224 @@
+"""The fixed-step loop written out for one run: Python source made from the run's instances.
+
+:class:`~wmr_cosim.engine.algorithms.FixedStep` would otherwise, at every macro step, unpack
+each instance's :class:`~wmr_cosim.engine.instance.HotCalls`, walk its input copies and test
+which of its calls it needs. With native FMUs, whose calls cost about a microsecond, that
+bookkeeping was a quarter of a Fig. 4 run (docs/performance.md, section 12). Here the loop
+body is written once per run as Python source, the way :mod:`dataclasses` and
+:func:`collections.namedtuple` write their methods: one block per instance, its slots and
+counts as integer literals, its calls and buffers as names bound in the function's
+namespace. What the body does is what :func:`~wmr_cosim.engine.algorithms.advance` does (the
+same calls in the same order, the same NaN check, the same handling of statuses), and
+``tests/test_unrolled.py`` checks the two bit-identical on single- and multi-rate systems,
+Gauss-Seidel and Jacobi.
+
+The source holds only integers and names made here (never an instance or variable name from
+a scenario or an FMU), so no input can inject code; :attr:`Steps.source` keeps it for a reader.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable, Sequence
+from types import CodeType
+from typing import Any
+
+from wmr_cosim.engine import interrupts
+from wmr_cosim.engine.instance import DISCARD, HotCalls, Instance
+
+__all__ = ["Steps"]
+
+_SET, _STEP, _GET = "fmi2SetReal", "fmi2DoStep", "fmi2GetReal"
+
+
+class Steps:
+    """The macro steps of one fixed-step run, as a function written for its instances.
+
+    Args:
+        hots: the instances' hot calls in execution order (an instance with a step multiple
+            above 1 reading every output at each of its points).
+        multiples: each instance's step multiple.
+        jacobi: Jacobi (every due input set from the values of ``t_n`` first) instead of
+            Gauss-Seidel.
+        start_time: t0 [s].
+        base_step: the base step [s]; macro step ``n`` starts at ``t0 + n * base_step``.
+        state_c: the master's value array (ctypes view).
+    """
+
+    def __init__(
+        self,
+        hots: Sequence[HotCalls],
+        multiples: Sequence[int],
+        jacobi: bool,
+        start_time: float,
+        base_step: float,
+        state_c: Any,
+    ):
+        #: the instances that asked to end the run during the last macro step run
+        self.ended: list[Instance] = []
+        namespace: dict[str, Any] = {
+            "t0": float(start_time),
+            "h": float(base_step),
+            "S": state_c,
+            "E": self.ended,
+            "P": interrupts.PENDING,
+        }
+        blocks = [_Block(i, hot, int(m), namespace, self.ended) for i, (hot, m) in
+                  enumerate(zip(hots, multiples, strict=True))]  # fmt: skip
+        lines = ["def steps(n0, n_end, full_last):"]
+        lines += ["    last = n_end - 1 if full_last else n_end", "    for n in range(n0, last):"]
+        lines += _indent(_body(blocks, jacobi, full=False), 8)
+        lines += ["        if E or P:", "            return n + 1"]
+        lines += ["    if full_last:", "        n = last"]
+        lines += _indent(_body(blocks, jacobi, full=True), 8)
+        lines += ["    return n_end"]
+        # The objects are the arguments of an enclosing function, so the loop reads them as
+        # closure cells (as fast as locals) rather than as globals.
+        source = [f"def make({', '.join(namespace)}):"] + _indent(lines, 4)
+        source.append("    return steps")
+        #: the function's source (for a reader, and for the tests)
+        self.source = "\n".join(source) + "\n"
+        scope: dict[str, Any] = {}
+        exec(_compiled(self.source), scope)
+        self._steps: Callable[[int, int, bool], int] = scope["make"](**namespace)
+
+    def run(self, n0: int, n_end: int, full_last: bool) -> int:
+        """Run macro steps ``n0 ... n_end - 1``.
+
+        Args:
+            n0: the first macro step.
+            n_end: one past the last.
+            full_last: the last step reads every output (a row is recorded after it); the
+                others read only the connected ones.
+
+        Returns:
+            One past the last step completed: ``n_end``, or earlier when an FMU asked to end
+            the run in that step (:attr:`ended` holds it; the others completed the step) or a
+            signal is pending (:data:`~wmr_cosim.engine.interrupts.PENDING`). A status above
+            warning, a discarded step and a non-finite input raise as in
+            :func:`~wmr_cosim.engine.algorithms.advance`.
+        """
+        self.ended.clear()
+        return self._steps(n0, n_end, full_last)
+
+
+@functools.lru_cache(maxsize=32)
+def _compiled(source: str) -> CodeType:
+    """The code of ``source`` (kept: the runs of a sweep or a benchmark write the same)."""
+    return compile(source, "<wmr_cosim fixed-step loop>", "exec")
+
+
+def _indent(lines: list[str], spaces: int) -> list[str]:
+    pad = " " * spaces
+    return [pad + line for line in lines]
+
+
+def _body(blocks: list[_Block], jacobi: bool, full: bool) -> list[str]:
+    """One macro step from ``t = t0 + n * h``: the blocks in order (Jacobi: inputs first)."""
+    lines = ["t = t0 + n * h"]
+    for block in blocks:
+        if jacobi:
+            lines += block.due(block.inputs())
+        else:
+            lines += block.due(block.inputs() + block.step() + block.outputs(full))
+    if jacobi:
+        for block in blocks:
+            lines += block.due(block.step() + block.outputs(full))
+    return lines
+
+
+class _Block:
+    """The source of one instance's set/step/get, its objects bound in ``namespace``."""
+
+    def __init__(
+        self, i: int, hot: HotCalls, multiple: int, namespace: dict[str, Any], ended: list
+    ):
+        self.i, self.hot, self.multiple = i, hot, multiple
+        inst = hot.instance
+        # Names are the index and a fixed prefix only (nothing from a scenario or an FMU).
+        bind = {
+            "c": hot.component,
+            "sr": hot.set_real,
+            "ivr": hot.in_vr,
+            "ib": hot.in_buf,
+            "ds": hot.do_step,
+            "hh": float(hot.step_size),
+            "gr": hot.get_real,
+            "ovr": hot.out_vr,
+            "ob": hot.out_buf,
+            "cvr": hot.conn_vr,
+            "fin": inst.check_finite,
+            "chk": inst.check,
+            "sgi": inst.set_generic_inputs,
+            "rgo": inst.read_generic_outputs,
+            "end": _step_status(inst, ended),
+        }
+        for key, value in bind.items():
+            namespace[self.name(key)] = value
+        for j, (_, source) in enumerate(hot.in_sources):
+            namespace[self.name(f"src{j}_")] = source
+
+    def name(self, key: str) -> str:
+        return f"{key}{self.i}"
+
+    def due(self, lines: list[str]) -> list[str]:
+        """``lines`` under the test of this instance's communication points."""
+        if self.multiple == 1 or not lines:
+            return lines
+        return [f"if not n % {self.multiple}:"] + _indent(lines, 4)
+
+    def inputs(self) -> list[str]:
+        hot, n = self.hot, self.name
+        lines = []
+        if hot.n_in:
+            values = []
+            for j, k in hot.in_copies:
+                v = f"v{self.i}_{int(j)}"
+                lines.append(f"{n('ib')}[{int(j)}] = {v} = S[{int(k)}]")
+                values.append(v)
+            for s, (j, _) in enumerate(hot.in_sources):
+                v = f"v{self.i}_{int(j)}"
+                lines.append(f"{n('ib')}[{int(j)}] = {v} = {n(f'src{s}_')}(t)")
+                values.append(v)
+            if values:
+                # the sum is finite when every value is (an overflow only costs the full check,
+                # which then finds nothing); x - x is 0.0 for finite x and NaN otherwise
+                lines.append(f"x = {' + '.join(values)}")
+                lines += ["if x - x:", f"    {n('fin')}(t)"]
+            lines.append(f"st = {n('sr')}({n('c')}, {n('ivr')}, {int(hot.n_in)}, {n('ib')})")
+            lines += ["if st:", f"    {n('chk')}(st, {_SET!r}, t)"]
+        if hot.generic_in:
+            lines.append(f"{n('sgi')}(t)")
+        return lines
+
+    def step(self) -> list[str]:
+        n = self.name
+        return [
+            f"st = {n('ds')}({n('c')}, t, {n('hh')}, 1)",
+            "if st:",
+            f"    {n('end')}(st, t)",
+        ]
+
+    def outputs(self, full: bool) -> list[str]:
+        hot, n = self.hot, self.name
+        vr, count = (n("ovr"), hot.n_out) if full else (n("cvr"), hot.n_conn)
+        lines = []
+        if count:
+            lines.append(f"st = {n('gr')}({n('c')}, {vr}, {int(count)}, {n('ob')})")
+            lines += ["if st:", f"    {n('chk')}(st, {_GET!r}, t)"]
+        if hot.generic_out:
+            lines.append(f"{n('rgo')}(t)")
+        return lines
+
+
+def _step_status(inst: Instance, ended: list[Instance]) -> Callable[[int, float], None]:
+    """What a non-OK status of ``fmi2DoStep`` does: a warning is counted, an FMU's request to
+    end the run is noted in ``ended`` (the others complete the step), anything else raises."""
+
+    def status(code: int, t: float) -> None:
+        if code == DISCARD and inst.accept_termination(t):
+            ended.append(inst)
+            return
+        inst.check(code, _STEP, t)
+
+    return status
