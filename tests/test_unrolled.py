@@ -137,7 +137,10 @@ def test_the_source_is_made_of_the_loops_own_names_only(helper_fmus):
         Steps.__init__ = original
     (source,) = seen
     assert "clock" not in source and "integrator" not in source
-    allowed = re.compile(r"(t0|h|S|E|P|n|n0|n_end|full_last|last|t|x|st|make|steps|range)$")
+    allowed = re.compile(
+        r"(t0|h|S|E|P|R|n|n0|n_end|next_record|stop|t|x|st|make|steps|range|len|rows|base|"
+        r"stride|count|cap|state|take|slots|mm|sa|nb|out|mode|clip|ctypes|data|strides)$"
+    )
     bound = re.compile(r"(c|sr|ivr|ib|ds|hh|gr|ovr|ob|cvr|fin|chk|sgi|rgo|end)\d+$|v\d+_\d+$")
     for name in re.findall(r"[A-Za-z_][A-Za-z_0-9]*", source.replace("'fmi2", "' fmi2")):
         if name.startswith("fmi2"):  # the call names in the status checks

@@ -61,7 +61,8 @@ log = logging.getLogger(__name__)
 PROGRESS_PERIOD = 0.1  # s of wall time between progress-bar updates
 REAL_TIME_SLACK = 0.05  # s of wall time a paced run may lag before it says it fell behind
 FLUSH_PERIOD = 1.0  # s of wall time between CSV flushes (the promise is at most 2 s)
-MAX_SPAN = 64  # most macro steps FixedStep runs before it looks at progress and pacing
+MAX_SPAN = 256  # most macro steps FixedStep runs before it looks at progress and flushes
+SPAN_WALL_TIME = 0.02  # s of wall time FixedStep aims to spend in one span of macro steps
 
 
 @dataclass
@@ -448,28 +449,41 @@ class FixedStep(Algorithm):
         ]
         plan = ctx.plan
         t0, h = float(ctx.start_time), float(ctx.base_step)
-        steps = Steps(
-            hots, [s.step_multiple for s in ordered], self.name == "jacobi", t0, h, ctx.state_c
-        )
         n_steps, every = plan.n_steps, plan.record_every
+        steps = Steps(
+            hots,
+            [s.step_multiple for s in ordered],
+            self.name == "jacobi",
+            start_time=t0,
+            base_step=h,
+            state=ctx.state,
+            state_c=ctx.state_c,
+            recorder=ctx.recorder,
+            record_slots=plan.record_slots,
+            record_every=every,
+        )
         state_c = ctx.state_c
-        record = ctx.record
         next_record = min(every, n_steps)
         stop_after = n_steps  # earlier when an FMU asks to end the run
         chores = Housekeeping(ctx, n_steps, "step", "co-simulation")
         busy = chores.active
-        # macro steps run between two returns to this loop (rows, progress, pacing, signals)
-        span = 1 if ctx.real_time is not None else MAX_SPAN
+        # Macro steps run between two returns to this loop (progress, flushes, pacing): from
+        # one, doubled while a span takes less than a quarter of its target wall time and
+        # halved when it takes more, so that the bar and the CSV flushes keep their periods
+        # when an FMU's steps are slow; always one when paced against the wall clock.
+        span = 1 if busy else MAX_SPAN
+        adapt = busy and ctx.real_time is None
+        target = min(SPAN_WALL_TIME, PROGRESS_PERIOD)
         pending = interrupts.PENDING  # a SIGINT/SIGTERM noted during a step (interrupts.py)
+        wall = _time.monotonic()
         n1 = 0
         try:
             while n1 < stop_after:
-                n_end = min(next_record, n1 + span)
-                recording = n_end == next_record
-                n1 = steps.run(n1, n_end, recording)
+                n_end = n1 + span if n1 + span < stop_after else stop_after
+                n1, next_record = steps.run(n1, n_end, next_record, stop_after)
                 if steps.ended:  # an FMU asked to end the run in step n1 - 1
                     n = n1 - 1
-                    recording = recording and n1 == n_end
+                    recording = n1 == next_record  # the row of t_n1 is due (not yet recorded)
                     for instance in steps.ended:
                         stop_after = _stop_step(ctx, instance, n, stop_after)
                     if stop_after == n:  # inside this step: no later common point
@@ -480,13 +494,18 @@ class FixedStep(Algorithm):
                             exchange(hot, t0 + n * h, state_c, full=True, inputs=False)
                         recording = True
                     next_record = min(next_record, stop_after)
-                elif n1 < n_end:  # a signal came during the step
-                    recording = False
-                if recording:
-                    record(t0 + n1 * h)
-                    next_record = n1 + every if n1 + every <= stop_after else stop_after
+                    if recording:
+                        ctx.record(t0 + n1 * h)
+                        next_record = n1 + every if n1 + every <= stop_after else stop_after
                 if busy:
                     chores.tick(n1, t0 + n1 * h)
+                    if adapt:
+                        now = _time.monotonic()
+                        if now - wall > target and span > 1:
+                            span //= 2
+                        elif now - wall < target / 4 and span < MAX_SPAN:
+                            span *= 2
+                        wall = now
                 if pending and n1 < stop_after:
                     interrupts.raise_pending()
         finally:

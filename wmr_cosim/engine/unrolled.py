@@ -18,13 +18,17 @@ a scenario or an FMU), so no input can inject code; :attr:`Steps.source` keeps i
 
 from __future__ import annotations
 
+import ctypes
 import functools
 from collections.abc import Callable, Sequence
 from types import CodeType
 from typing import Any
 
+import numpy as np
+
 from wmr_cosim.engine import interrupts
 from wmr_cosim.engine.instance import DISCARD, HotCalls, Instance
+from wmr_cosim.engine.results import Recorder
 
 __all__ = ["Steps"]
 
@@ -34,6 +38,10 @@ _SET, _STEP, _GET = "fmi2SetReal", "fmi2DoStep", "fmi2GetReal"
 class Steps:
     """The macro steps of one fixed-step run, as a function written for its instances.
 
+    The function also records the rows (as :meth:`RunContext.record
+    <wmr_cosim.engine.algorithms.RunContext.record>` does), so that the master's own loop
+    runs once per span of steps rather than once per row.
+
     Args:
         hots: the instances' hot calls in execution order (an instance with a step multiple
             above 1 reading every output at each of its points).
@@ -42,7 +50,11 @@ class Steps:
             Gauss-Seidel.
         start_time: t0 [s].
         base_step: the base step [s]; macro step ``n`` starts at ``t0 + n * base_step``.
-        state_c: the master's value array (ctypes view).
+        state: the master's value array (slot 0 time, then the values read).
+        state_c: the same memory as a ctypes array.
+        recorder: the rows recorded.
+        record_slots: the slots of the recorded columns.
+        record_every: the base steps between two rows.
     """
 
     def __init__(
@@ -50,28 +62,60 @@ class Steps:
         hots: Sequence[HotCalls],
         multiples: Sequence[int],
         jacobi: bool,
+        *,
         start_time: float,
         base_step: float,
+        state: np.ndarray,
         state_c: Any,
+        recorder: Recorder,
+        record_slots: np.ndarray,
+        record_every: int,
     ):
         #: the instances that asked to end the run during the last macro step run
         self.ended: list[Instance] = []
+        self.recorder = recorder
+        slots = record_slots
+        contiguous = bool(np.array_equal(slots, np.arange(len(slots))))
         namespace: dict[str, Any] = {
             "t0": float(start_time),
             "h": float(base_step),
             "S": state_c,
             "E": self.ended,
             "P": interrupts.PENDING,
+            "R": recorder,
+            "state": state,
+            "take": state.take,
+            "slots": slots,
+            "mm": ctypes.memmove,
+            "sa": state.ctypes.data,
+            "nb": 8 * len(slots),
         }
         blocks = [_Block(i, hot, int(m), namespace, self.ended) for i, (hot, m) in
                   enumerate(zip(hots, multiples, strict=True))]  # fmt: skip
-        lines = ["def steps(n0, n_end, full_last):"]
-        lines += ["    last = n_end - 1 if full_last else n_end", "    for n in range(n0, last):"]
-        lines += _indent(_body(blocks, jacobi, full=False), 8)
-        lines += ["        if E or P:", "            return n + 1"]
-        lines += ["    if full_last:", "        n = last"]
-        lines += _indent(_body(blocks, jacobi, full=True), 8)
-        lines += ["    return n_end"]
+        every = int(record_every)
+        if contiguous:  # the recorded columns are the first slots in order: one memmove
+            head = ["rows = R.rows", "base = rows.ctypes.data", "stride = rows.strides[0]"]
+            row = ["mm(base + count * stride, sa, nb)"]
+        else:
+            head = ["rows = R.rows"]
+            row = ['take(slots, out=rows[count], mode="clip")']
+        loop = ["for n in range(n0, n_end):", "    t = t0 + n * h"]
+        loop += ["    if n + 1 != next_record:"]
+        loop += _indent(_body(blocks, jacobi, full=False), 8)
+        loop += ["        if E or P:", "            return n + 1, next_record", "    else:"]
+        loop += _indent(_body(blocks, jacobi, full=True), 8)
+        # an FMU's request to end the run: the master decides about this row
+        loop += ["        if E:", "            return n + 1, next_record"]
+        loop += ["        state[0] = t0 + (n + 1) * h"]
+        loop += _indent(row + ["count += 1"], 8)
+        loop += [f"        next_record = n + 1 + {every}"]
+        loop += ["        if next_record > stop:", "            next_record = stop"]
+        loop += ["        if count == cap or P:", "            return n + 1, next_record"]
+        loop += ["return n_end, next_record"]
+        lines = ["def steps(n0, n_end, next_record, stop):"]
+        lines += _indent(head + ["count = R.count", "cap = len(rows)", "try:"], 4)
+        # the rows recorded stay counted when a step raises (a failed run keeps them)
+        lines += _indent(loop, 8) + ["    finally:", "        R.count = count"]
         # The objects are the arguments of an enclosing function, so the loop reads them as
         # closure cells (as fast as locals) rather than as globals.
         source = [f"def make({', '.join(namespace)}):"] + _indent(lines, 4)
@@ -80,26 +124,31 @@ class Steps:
         self.source = "\n".join(source) + "\n"
         scope: dict[str, Any] = {}
         exec(_compiled(self.source), scope)
-        self._steps: Callable[[int, int, bool], int] = scope["make"](**namespace)
+        self._steps: Callable[[int, int, int, int], tuple[int, int]] = scope["make"](**namespace)
 
-    def run(self, n0: int, n_end: int, full_last: bool) -> int:
-        """Run macro steps ``n0 ... n_end - 1``.
+    def run(self, n0: int, n_end: int, next_record: int, stop: int) -> tuple[int, int]:
+        """Run macro steps ``n0 ... n_end - 1``, recording a row after each step that ends at
+        ``next_record`` (then every ``record_every`` steps, and at ``stop``).
 
         Args:
             n0: the first macro step.
             n_end: one past the last.
-            full_last: the last step reads every output (a row is recorded after it); the
-                others read only the connected ones.
+            next_record: the step count after which the next row is recorded.
+            stop: the step count at which the run ends (a row is recorded there).
 
         Returns:
-            One past the last step completed: ``n_end``, or earlier when an FMU asked to end
-            the run in that step (:attr:`ended` holds it; the others completed the step) or a
-            signal is pending (:data:`~wmr_cosim.engine.interrupts.PENDING`). A status above
-            warning, a discarded step and a non-finite input raise as in
-            :func:`~wmr_cosim.engine.algorithms.advance`.
+            One past the last step completed and the next ``next_record``. The first is
+            ``n_end``, or earlier when an FMU asked to end the run in that step (:attr:`ended`
+            holds it; the others completed the step; its row, if due, is not recorded), when a
+            signal is pending (:data:`~wmr_cosim.engine.interrupts.PENDING`) or when the
+            recorder is full (the caller grows it). A status above warning, a discarded step
+            and a non-finite input raise as in :func:`~wmr_cosim.engine.algorithms.advance`.
         """
-        self.ended.clear()
-        return self._steps(n0, n_end, full_last)
+        if self.ended:
+            self.ended.clear()
+        if self.recorder.count >= len(self.recorder.rows):
+            self.recorder.grow()
+        return self._steps(n0, n_end, next_record, stop)
 
 
 @functools.lru_cache(maxsize=32)
