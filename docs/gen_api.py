@@ -67,6 +67,11 @@ SECTIONS: list[tuple[str, str, list[str] | None]] = [
         ["Algorithm", "RunContext", "FixedStep", "step_groups", "Housekeeping"],
     ),
     (
+        "The fixed-step loop written out per run: `wmr_cosim.engine.unrolled`",
+        "wmr_cosim.engine.unrolled",
+        ["Steps"],
+    ),
+    (
         "Signal sources: `wmr_cosim.engine.sources`",
         "wmr_cosim.engine.sources",
         ["Source", "Constant", "Step", "Ramp", "Sine", "Table", "source_from_dict"],

@@ -34,6 +34,13 @@ at the last row recorded (the others have moved on, so no row at t_s would be co
 except that a lone instance gets its last row at t_s, as ``fmpy.simulate_fmu`` records it.
 
 With ``real_time`` the loop is paced against the wall clock (:class:`Housekeeping`).
+
+:class:`FixedStep` runs its macro steps through a loop written out for the run's instances
+(:class:`~wmr_cosim.engine.unrolled.Steps`): the calls of :func:`advance` for each instance
+in turn, with its slots and counts as constants, tested bit-identical against
+:func:`step_groups`. It returns to :meth:`FixedStep.run` after a span of steps sized to the
+wall time (at most :data:`MAX_SPAN`), for the progress bar, the flushes and the pacing; a
+signal or an FMU's request to end the run brings it back after the current step.
 """
 
 from __future__ import annotations
@@ -278,11 +285,12 @@ def advance(
 ) -> HotCalls | None:
     """Instance after instance: set its inputs, step it, read its outputs (each as asked).
 
-    The one place where inputs are set (with the NaN check) and outputs read; every algorithm
-    comes here, directly or through :func:`step_groups`. Gauss-Seidel is one call over the
-    due instances in order; Jacobi is one call that only sets inputs, then one that steps and
-    reads. Each record is unpacked once into locals (cheaper than attribute access, on the
-    path every instance takes every step).
+    The one place where inputs are set (with the NaN check) and outputs read: the algorithms
+    come here, directly or through :func:`step_groups`, and :class:`FixedStep`'s written-out
+    loop (:mod:`wmr_cosim.engine.unrolled`) does the same, checked against it. Gauss-Seidel is
+    one call over the due instances in order; Jacobi is one call that only sets inputs, then
+    one that steps and reads. Each record is unpacked once into locals (cheaper than
+    attribute access, on the path every instance takes every step).
 
     Args:
         hots: the instances, in the order they are treated.
