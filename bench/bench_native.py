@@ -12,8 +12,9 @@ a row every 10 ms), alternating so that machine noise hits all alike, medians co
 - ``c_host``: the native FMUs in the project's C host (the floor without Python), started
   as a process from an empty environment.
 
-Each run includes loading, instantiation and teardown. A cProfile of one native master run
-then says where the master's own time goes.
+Each run includes loading, instantiation and teardown. Then, in runs of their own, the time of
+each phase of a master run (plan, extraction, library loading, instantiation, initialization,
+the stepping loop, termination, removal of the files) says where a run's time goes.
 
 Run by hand: ``python bench/bench_native.py [--repeats 5]``.
 """
@@ -21,9 +22,6 @@ Run by hand: ``python bench/bench_native.py [--repeats 5]``.
 from __future__ import annotations
 
 import argparse
-import cProfile
-import io
-import pstats
 import shutil
 import subprocess
 import sys
@@ -101,21 +99,51 @@ def run_c_host(exe: Path, config: Path, out: Path) -> float:
     return float("nan")
 
 
-def where_the_time_goes() -> list[tuple[str, float, float]]:
-    """cProfile of one native master run: (function, own time [s], share of the total)."""
-    with load_scenario(FIG4_NATIVE).cosimulation(rebuild=False) as sim:
-        profile = cProfile.Profile()
-        profile.enable()
-        sim.run()
-        profile.disable()
-    stream = io.StringIO()
-    stats = pstats.Stats(profile, stream=stream)
-    total = sum(v[2] for v in stats.stats.values())
-    top = sorted(stats.stats.items(), key=lambda kv: kv[1][2], reverse=True)[:12]
-    return [
-        (f"{Path(f).name}:{line}({name})", own, own / total)
-        for (f, line, name), (_, _, own, _, _) in top
-    ]
+def where_the_time_goes(path: Path, repeats: int) -> dict[str, float]:
+    """Median wall time [s] of each phase of a master run on ``path``, timed by wrapping the
+    engine's functions for these runs only (the runs timed above are not wrapped)."""
+    from wmr_cosim.engine import master as master_module
+    from wmr_cosim.engine.instance import Instance
+    from wmr_cosim.engine.master import CoSimulation
+
+    phases = {
+        "plan (model descriptions, connections)": (CoSimulation, "_plan"),
+        "extraction of the FMUs": (master_module, "safe_extract"),
+        "library loading (fmpy FMU2Slave)": (Instance, "_library"),
+        "instantiation (all of it)": (CoSimulation, "_instantiate"),
+        "initialization": (CoSimulation, "_initialize"),
+        "stepping loop": (FixedStep, "run"),
+        "termination and freeing": (Instance, "shutdown"),
+        "removal of the extracted files": (master_module.shutil, "rmtree"),
+    }
+    spent: dict[str, float] = {}
+
+    def timed(name, fn):
+        def wrapper(*args, **kwargs):
+            t = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                spent[name] = spent.get(name, 0.0) + time.perf_counter() - t
+
+        return wrapper
+
+    originals = {name: getattr(owner, attr) for name, (owner, attr) in phases.items()}
+    samples: dict[str, list[float]] = {name: [] for name in [*phases, "whole run"]}
+    try:
+        for name, (owner, attr) in phases.items():
+            setattr(owner, attr, timed(name, originals[name]))
+        for _ in range(repeats):
+            spent.clear()
+            t = time.perf_counter()
+            master(path)
+            samples["whole run"].append(time.perf_counter() - t)
+            for name in phases:
+                samples[name].append(spent.get(name, 0.0))
+    finally:
+        for name, (owner, attr) in phases.items():
+            setattr(owner, attr, originals[name])
+    return {name: float(np.median(v)) for name, v in samples.items()}
 
 
 def main() -> None:
@@ -149,7 +177,10 @@ def main() -> None:
                 samples[name].append(time.perf_counter() - t)
         med = {k: float(np.median(v)) for k, v in samples.items()}
         loop = {k: float(np.median(v)) for k, v in loops.items() if k != "c_host"}
-        profile = where_the_time_goes()
+        phases = {
+            "native_master": where_the_time_goes(FIG4_NATIVE, args.repeats),
+            "python_master": where_the_time_goes(FIG4, args.repeats),
+        }
     finally:
         shutil.rmtree(work, ignore_errors=True)
     steps = 20000
@@ -166,9 +197,7 @@ def main() -> None:
         "speedup_native_over_python_in_master_loop": loop["python_master"] / loop["native_master"],
         "master_loop_over_cffi_floor_loop": loop["native_master"] / loop["cffi_floor"],
         "native_master_total_over_c_host_total": med["native_master"] / med["c_host"],
-        "profile_native_master_top": [
-            {"function": f, "own_s": own, "share": share} for f, own, share in profile
-        ],
+        "median_phase_s": phases,
         "note": "total: wall time of the whole run incl. extraction, loading, instantiation and "
         "teardown (the C host: its process); loop: the stepping loop alone. The cffi floor "
         "uses FMUs extracted once beforehand.",
@@ -181,8 +210,10 @@ def main() -> None:
     loop_x = data["speedup_native_over_python_in_master_loop"]
     print(f"native/python in our master: total {total_x:.1f}x, loop {loop_x:.1f}x")
     print(f"our master's loop / cffi floor's loop: {data['master_loop_over_cffi_floor_loop']:.3f}")
-    for f, own, share in profile:
-        print(f"  {share:6.1%} {own:7.3f} s  {f}")
+    print("where a run's time goes (median ms; instantiation includes extraction and loading):")
+    for name in phases["native_master"]:
+        native_ms, python_ms = (1e3 * phases[k][name] for k in ("native_master", "python_master"))
+        print(f"  {name:42s} native {native_ms:8.2f}  python {python_ms:8.2f}")
     print(write_json("native", data))
 
 
