@@ -3,11 +3,11 @@
 :class:`~wmr_cosim.engine.algorithms.FixedStep` would otherwise, at every macro step, unpack
 each instance's :class:`~wmr_cosim.engine.instance.HotCalls`, walk its input copies and test
 which of its calls it needs. With native FMUs, whose calls cost about a microsecond, that
-bookkeeping was a quarter of a Fig. 4 run (docs/performance.md, section 12). Here the loop
-body is written once per run as Python source, the way :mod:`dataclasses` and
+bookkeeping was a quarter of Fig. 4's stepping loop (docs/performance.md, sections 11 and
+12). Here the loop is written once per run as Python source, the way :mod:`dataclasses` and
 :func:`collections.namedtuple` write their methods: one block per instance, its slots and
-counts as integer literals, its calls and buffers as names bound in the function's
-namespace. What the body does is what :func:`~wmr_cosim.engine.algorithms.advance` does (the
+counts as integer literals, its calls and buffers as closure cells, the rows recorded inside
+the loop. What a block does is what :func:`~wmr_cosim.engine.algorithms.advance` does (the
 same calls in the same order, the same NaN check, the same handling of statuses), and
 ``tests/test_unrolled.py`` checks the two bit-identical on single- and multi-rate systems,
 Gauss-Seidel and Jacobi.
@@ -83,7 +83,6 @@ class Steps:
             "E": self.ended,
             "P": interrupts.PENDING,
             "R": recorder,
-            "state": state,
             "take": state.take,
             "slots": slots,
             "mm": ctypes.memmove,
@@ -106,7 +105,7 @@ class Steps:
         loop += _indent(_body(blocks, jacobi, full=True), 8)
         # an FMU's request to end the run: the master decides about this row
         loop += ["        if E:", "            return n + 1, next_record"]
-        loop += ["        state[0] = t0 + (n + 1) * h"]
+        loop += ["        S[0] = t0 + (n + 1) * h"]
         loop += _indent(row + ["count += 1"], 8)
         loop += [f"        next_record = n + 1 + {every}"]
         loop += ["        if next_record > stop:", "            next_record = stop"]
@@ -141,7 +140,7 @@ class Steps:
             ``n_end``, or earlier when an FMU asked to end the run in that step (:attr:`ended`
             holds it; the others completed the step; its row, if due, is not recorded), when a
             signal is pending (:data:`~wmr_cosim.engine.interrupts.PENDING`) or when the
-            recorder is full (the caller grows it). A status above warning, a discarded step
+            recorder is full (the next call grows it). A status above warning, a discarded step
             and a non-finite input raise as in :func:`~wmr_cosim.engine.algorithms.advance`.
         """
         if self.ended:
@@ -163,8 +162,8 @@ def _indent(lines: list[str], spaces: int) -> list[str]:
 
 
 def _body(blocks: list[_Block], jacobi: bool, full: bool) -> list[str]:
-    """One macro step from ``t = t0 + n * h``: the blocks in order (Jacobi: inputs first)."""
-    lines = ["t = t0 + n * h"]
+    """One macro step from ``t``: the blocks in order (Jacobi: every due input first)."""
+    lines: list[str] = []
     for block in blocks:
         if jacobi:
             lines += block.due(block.inputs())
