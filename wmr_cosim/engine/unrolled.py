@@ -123,7 +123,10 @@ class Steps:
         self.source = "\n".join(source) + "\n"
         scope: dict[str, Any] = {}
         exec(_compiled(self.source), scope)
-        self._steps: Callable[[int, int, int, int], tuple[int, int]] = scope["make"](**namespace)
+        # positional: matching thousands of keywords to parameters is quadratic in their number
+        self._steps: Callable[[int, int, int, int], tuple[int, int]] = scope["make"](
+            *namespace.values()
+        )
 
     def run(self, n0: int, n_end: int, next_record: int, stop: int) -> tuple[int, int]:
         """Run macro steps ``n0 ... n_end - 1``, recording a row after each step that ends at
