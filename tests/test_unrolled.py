@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from wmr_cosim.engine import unrolled
 from wmr_cosim.engine.algorithms import Algorithm, FixedStep, RunContext, step_groups
 from wmr_cosim.engine.master import Connection, CoSimulation, InstanceSpec
 from wmr_cosim.engine.sources import Step
@@ -67,10 +68,15 @@ def _spec(name: str, fmu: Path, step_multiple: int = 1, **parameters: object) ->
     return InstanceSpec(name, fmu, step_multiple=step_multiple, parameters=dict(parameters))
 
 
+@pytest.mark.parametrize("chunk", [32, 2], ids=["one function", "chunks of 2"])
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
-def test_multi_rate_system_with_integer_and_boolean_outputs_and_a_source(helper_fmus, algorithm):
+def test_multi_rate_system_with_integer_and_boolean_outputs_and_a_source(
+    helper_fmus, algorithm, chunk, monkeypatch
+):
     """Step multiples 3, 4, 2 and 1 (common period 12), Integer and Boolean outputs, an input
-    fed by a source, a record interval that is not a multiple of the periods."""
+    fed by a source, a record interval that is not a multiple of the periods; written as one
+    function and, as for large systems, as functions of two instances each."""
+    monkeypatch.setattr(unrolled, "CHUNK", chunk)
 
     def system() -> CoSimulation:
         return CoSimulation(
@@ -112,8 +118,10 @@ def test_fig4_native_editions(algorithm, record_interval):
     assert len(fast["time"]) == round(5.0 / record_interval) + 1
 
 
-def test_the_source_is_made_of_the_loops_own_names_only(helper_fmus):
+@pytest.mark.parametrize("chunk", [32, 1], ids=["one function", "chunks of 1"])
+def test_the_source_is_made_of_the_loops_own_names_only(helper_fmus, chunk, monkeypatch):
     """No name or text from a scenario or an FMU gets into the generated source."""
+    monkeypatch.setattr(unrolled, "CHUNK", chunk)
     sim = CoSimulation(
         [
             _spec("clock_with_a_long_name", helper_fmus["tst_clock"], step_multiple=3),
@@ -141,7 +149,10 @@ def test_the_source_is_made_of_the_loops_own_names_only(helper_fmus):
         r"(t0|h|S|E|P|R|n|n0|n_end|next_record|stop|t|x|st|make|steps|range|len|rows|base|"
         r"stride|count|cap|state|take|slots|mm|sa|nb|out|mode|clip|ctypes|data|strides)$"
     )
-    bound = re.compile(r"(c|sr|ivr|ib|ds|hh|gr|ovr|ob|cvr|fin|chk|sgi|rgo|end)\d+$|v\d+_\d+$")
+    bound = re.compile(
+        r"(c|sr|ivr|ib|ds|hh|gr|ovr|ob|cvr|fin|chk|sgi|rgo|end)\d+$|v\d+_\d+$"
+        r"|(make|inputs|plain|full)_\d+$"
+    )
     for name in re.findall(r"[A-Za-z_][A-Za-z_0-9]*", source.replace("'fmi2", "' fmi2")):
         if name.startswith("fmi2"):  # the call names in the status checks
             assert name in ("fmi2SetReal", "fmi2GetReal"), name

@@ -33,6 +33,7 @@ from wmr_cosim.engine.results import Recorder
 __all__ = ["Steps"]
 
 _SET, _STEP, _GET = "fmi2SetReal", "fmi2DoStep", "fmi2GetReal"
+CHUNK = 32  # instances written into one function; a larger system gets a function per chunk
 
 
 class Steps:
@@ -73,6 +74,7 @@ class Steps:
     ):
         #: the instances that asked to end the run during the last macro step run
         self.ended: list[Instance] = []
+        self._chunk_scopes: list[tuple[dict[str, Any], list[str]]] = []
         self.recorder = recorder
         slots = record_slots
         contiguous = bool(np.array_equal(slots, np.arange(len(slots))))
@@ -89,8 +91,14 @@ class Steps:
             "sa": state.ctypes.data,
             "nb": 8 * len(slots),
         }
-        blocks = [_Block(i, hot, int(m), namespace, self.ended) for i, (hot, m) in
-                  enumerate(zip(hots, multiples, strict=True))]  # fmt: skip
+        pairs = list(zip(hots, multiples, strict=True))
+        chunks: list[str] = []  # the sources of the chunk functions (large systems)
+        if len(pairs) <= CHUNK:
+            blocks = [_Block(i, hot, int(m), namespace, self.ended) for i, (hot, m) in
+                      enumerate(pairs)]  # fmt: skip
+            plain, full = _body(blocks, jacobi, False), _body(blocks, jacobi, True)
+        else:
+            plain, full = self._chunks(pairs, jacobi, namespace, chunks)
         every = int(record_every)
         if contiguous:  # the recorded columns are the first slots in order: one memmove
             head = ["rows = R.rows", "base = rows.ctypes.data", "stride = rows.strides[0]"]
@@ -100,9 +108,9 @@ class Steps:
             row = ['take(slots, out=rows[count], mode="clip")']
         loop = ["for n in range(n0, n_end):", "    t = t0 + n * h"]
         loop += ["    if n + 1 != next_record:"]
-        loop += _indent(_body(blocks, jacobi, full=False), 8)
+        loop += _indent(plain, 8)
         loop += ["        if E or P:", "            return n + 1, next_record", "    else:"]
-        loop += _indent(_body(blocks, jacobi, full=True), 8)
+        loop += _indent(full, 8)
         # an FMU's request to end the run: the master decides about this row
         loop += ["        if E:", "            return n + 1, next_record"]
         loop += ["        S[0] = t0 + (n + 1) * h"]
@@ -120,13 +128,71 @@ class Steps:
         source = [f"def make({', '.join(namespace)}):"] + _indent(lines, 4)
         source.append("    return steps")
         #: the function's source (for a reader, and for the tests)
-        self.source = "\n".join(source) + "\n"
+        self.source = "".join(chunks) + "\n".join(source) + "\n"
         scope: dict[str, Any] = {}
         exec(_compiled(self.source), scope)
+        for k, (local, names) in enumerate(self._chunk_scopes):
+            made = scope[f"make_{k}"](*local.values())
+            for name, fn in zip(names, made, strict=True):
+                namespace[name] = fn
         # positional: matching thousands of keywords to parameters is quadratic in their number
         self._steps: Callable[[int, int, int, int], tuple[int, int]] = scope["make"](
             *namespace.values()
         )
+
+    def _chunks(
+        self,
+        pairs: list[tuple[HotCalls, int]],
+        jacobi: bool,
+        namespace: dict[str, Any],
+        sources: list[str],
+    ) -> tuple[list[str], list[str]]:
+        """A system of more than :data:`CHUNK` instances: each run of CHUNK instances gets
+        functions of its own (Gauss-Seidel: the plain and the full step; Jacobi: the inputs,
+        and the plain and the full steps and reads), which the loop calls in order. CPython
+        compiles one function with tens of thousands of closure cells in time that grows
+        faster than their number; in chunks it grows with it.
+
+        Returns:
+            The loop's lines of a plain and of a full step; the chunks' sources are appended
+            to ``sources`` and their makers noted in ``_chunk_scopes``, and ``namespace``
+            gets a placeholder for each function (set once they are made).
+        """
+        plain: list[str] = []
+        full: list[str] = []
+        inputs: list[str] = []
+        for k, first in enumerate(range(0, len(pairs), CHUNK)):
+            local: dict[str, Any] = {"S": namespace["S"]}
+            blocks = [_Block(i, hot, int(m), local, self.ended) for i, (hot, m) in
+                      enumerate(pairs[first : first + CHUNK], start=first)]  # fmt: skip
+            if jacobi:
+                pieces = {
+                    "inputs": [line for b in blocks for line in b.due(b.inputs())],
+                    "plain": _steps_and_reads(blocks, full=False),
+                    "full": _steps_and_reads(blocks, full=True),
+                }
+            else:
+                pieces = {"plain": _body(blocks, False, False), "full": _body(blocks, False, True)}
+            names = []
+            source = [f"def make_{k}({', '.join(local)}):"]
+            for piece, lines in pieces.items():
+                if not lines:
+                    continue
+                name = f"{piece}_{k}"
+                names.append(name)
+                namespace[name] = None
+                source += [f"    def {name}(n, t):"] + _indent(lines, 8)
+                call = f"{name}(n, t)"
+                if piece == "inputs":
+                    inputs.append(call)
+                elif piece == "plain":
+                    plain.append(call)
+                else:
+                    full.append(call)
+            source.append(f"    return {', '.join(names)}," if names else "    return ()")
+            sources.append("\n".join(source) + "\n")
+            self._chunk_scopes.append((local, names))
+        return inputs + plain, inputs + full
 
     def run(self, n0: int, n_end: int, next_record: int, stop: int) -> tuple[int, int]:
         """Run macro steps ``n0 ... n_end - 1``, recording a row after each step that ends at
@@ -166,16 +232,18 @@ def _indent(lines: list[str], spaces: int) -> list[str]:
 
 def _body(blocks: list[_Block], jacobi: bool, full: bool) -> list[str]:
     """One macro step from ``t``: the blocks in order (Jacobi: every due input first)."""
+    if jacobi:
+        inputs = [line for block in blocks for line in block.due(block.inputs())]
+        return inputs + _steps_and_reads(blocks, full)
     lines: list[str] = []
     for block in blocks:
-        if jacobi:
-            lines += block.due(block.inputs())
-        else:
-            lines += block.due(block.inputs() + block.step() + block.outputs(full))
-    if jacobi:
-        for block in blocks:
-            lines += block.due(block.step() + block.outputs(full))
+        lines += block.due(block.inputs() + block.step() + block.outputs(full))
     return lines
+
+
+def _steps_and_reads(blocks: list[_Block], full: bool) -> list[str]:
+    """Jacobi's second half: each due block steps and reads."""
+    return [line for block in blocks for line in block.due(block.step() + block.outputs(full))]
 
 
 class _Block:
