@@ -158,3 +158,47 @@ def test_the_source_is_made_of_the_loops_own_names_only(helper_fmus, chunk, monk
             assert name in ("fmi2SetReal", "fmi2GetReal"), name
             continue
         assert keyword.iskeyword(name) or allowed.match(name) or bound.match(name), name
+
+
+@pytest.mark.parametrize("gather", ["take", "memmove"])
+def test_the_recorder_grows_between_rows_of_a_span(helper_fmus, monkeypatch, gather):
+    """A recorder of 8 rows to begin with: it fills inside a span of steps, and the loop comes
+    back to have it grown, then goes on (every row kept, the same rows as the reference).
+    With the clock the recorded columns are not the first slots in order (one gather per
+    row); a lone integrator's are (one memmove per row, which cannot check its bounds)."""
+    from wmr_cosim.engine import results
+
+    monkeypatch.setattr(results, "_FIRST_ROWS", 8)
+    sources: list[str] = []
+    original = Steps.__init__
+
+    def spy(self, *args, **kwargs):
+        original(self, *args, **kwargs)
+        sources.append(self.source)
+
+    monkeypatch.setattr(Steps, "__init__", spy)
+
+    def system() -> CoSimulation:
+        if gather == "memmove":
+            return CoSimulation(
+                [_spec("a", helper_fmus["tst_integrator"])],
+                [],
+                sources={"a.u": Step(time=0.5, after=2.0)},
+                stop_time=1.0,
+                base_step=0.01,
+            )
+        return CoSimulation(
+            [_spec("clock", helper_fmus["tst_clock"]), _spec("a", helper_fmus["tst_integrator"])],
+            [Connection("clock.t_end", "a.u")],
+            stop_time=1.0,
+            base_step=0.01,
+        )
+
+    fast, reference = _both(system, "gauss-seidel")
+    _assert_identical(fast, reference)
+    assert ("mm(base" in sources[0]) == (gather == "memmove")
+    np.testing.assert_allclose(fast["time"], np.arange(101) * 0.01, rtol=0, atol=1e-12)
+    if gather == "memmove":
+        assert fast["a.x"][-1] == pytest.approx(1.0)  # u = 2 from t = 0.5 on
+    else:
+        np.testing.assert_array_equal(fast["clock.n_steps"], np.arange(101))
