@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import keyword
 import re
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,20 @@ from wmr_cosim.engine.unrolled import Steps
 from wmr_cosim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture()
+def written_sources(monkeypatch: pytest.MonkeyPatch) -> list[str]:
+    """The source of every loop written while the test runs, in order."""
+    sources: list[str] = []
+    original = Steps.__init__
+
+    def spy(self, *args, **kwargs):
+        original(self, *args, **kwargs)
+        sources.append(self.source)
+
+    monkeypatch.setattr(Steps, "__init__", spy)
+    return sources
 
 
 class StepGroupsReference(Algorithm):
@@ -47,7 +62,7 @@ class StepGroupsReference(Algorithm):
                 ctx.record(t0 + (n + 1) * h)
 
 
-def _both(make: callable, algorithm: str) -> tuple:
+def _both(make: Callable[[], CoSimulation], algorithm: str) -> tuple:
     """The same system run by FixedStep and by the reference."""
     results = []
     for chosen in (FixedStep(algorithm), StepGroupsReference(algorithm)):
@@ -119,7 +134,9 @@ def test_fig4_native_editions(algorithm, record_interval):
 
 
 @pytest.mark.parametrize("chunk", [32, 1], ids=["one function", "chunks of 1"])
-def test_the_source_is_made_of_the_loops_own_names_only(helper_fmus, chunk, monkeypatch):
+def test_the_source_is_made_of_the_loops_own_names_only(
+    helper_fmus, chunk, monkeypatch, written_sources
+):
     """No name or text from a scenario or an FMU gets into the generated source."""
     monkeypatch.setattr(unrolled, "CHUNK", chunk)
     sim = CoSimulation(
@@ -131,19 +148,8 @@ def test_the_source_is_made_of_the_loops_own_names_only(helper_fmus, chunk, monk
         stop_time=0.12,
         base_step=0.01,
     )
-    seen: list[str] = []
-    original = Steps.__init__
-
-    def spy(self, *args, **kwargs):
-        original(self, *args, **kwargs)
-        seen.append(self.source)
-
-    try:
-        Steps.__init__ = spy
-        sim.run()
-    finally:
-        Steps.__init__ = original
-    (source,) = seen
+    sim.run()
+    (source,) = written_sources
     assert "clock" not in source and "integrator" not in source
     allowed = re.compile(
         r"(t0|h|S|E|P|R|n|n0|n_end|next_record|stop|t|x|st|make|steps|range|len|rows|base|"
@@ -161,7 +167,9 @@ def test_the_source_is_made_of_the_loops_own_names_only(helper_fmus, chunk, monk
 
 
 @pytest.mark.parametrize("gather", ["take", "memmove"])
-def test_the_recorder_grows_between_rows_of_a_span(helper_fmus, monkeypatch, gather):
+def test_the_recorder_grows_between_rows_of_a_span(
+    helper_fmus, monkeypatch, gather, written_sources
+):
     """A recorder of 8 rows to begin with: it fills inside a span of steps, and the loop comes
     back to have it grown, then goes on (every row kept, the same rows as the reference).
     With the clock the recorded columns are not the first slots in order (one gather per
@@ -169,14 +177,6 @@ def test_the_recorder_grows_between_rows_of_a_span(helper_fmus, monkeypatch, gat
     from wmr_cosim.engine import results
 
     monkeypatch.setattr(results, "_FIRST_ROWS", 8)
-    sources: list[str] = []
-    original = Steps.__init__
-
-    def spy(self, *args, **kwargs):
-        original(self, *args, **kwargs)
-        sources.append(self.source)
-
-    monkeypatch.setattr(Steps, "__init__", spy)
 
     def system() -> CoSimulation:
         if gather == "memmove":
@@ -196,7 +196,7 @@ def test_the_recorder_grows_between_rows_of_a_span(helper_fmus, monkeypatch, gat
 
     fast, reference = _both(system, "gauss-seidel")
     _assert_identical(fast, reference)
-    assert ("mm(base" in sources[0]) == (gather == "memmove")
+    assert ("mm(base" in written_sources[0]) == (gather == "memmove")
     np.testing.assert_allclose(fast["time"], np.arange(101) * 0.01, rtol=0, atol=1e-12)
     if gather == "memmove":
         assert fast["a.x"][-1] == pytest.approx(1.0)  # u = 2 from t = 0.5 on

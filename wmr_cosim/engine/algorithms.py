@@ -92,7 +92,8 @@ class RunContext:
     base_step: float
     progress: bool
     real_time: float | None = None  # simulated s per wall-clock s (None: as fast as possible)
-    _contiguous: bool = field(init=False, default=False)
+    #: the recorded columns are the first slots of the state in order (a row is one memmove)
+    contiguous: bool = field(init=False, default=False)
     # addresses of the memmove of a row, read once per recorder buffer (``.ctypes.data``
     # costs about a microsecond, on the path of every recorded row)
     _rows: Any = field(init=False, default=None)
@@ -105,7 +106,7 @@ class RunContext:
         # When the recorded columns are the first slots of the state in order (the default:
         # all outputs, all Real), a row is one memmove instead of a gather.
         slots = self.plan.record_slots
-        self._contiguous = bool(np.array_equal(slots, np.arange(len(slots))))
+        self.contiguous = bool(np.array_equal(slots, np.arange(len(slots))))
         self._state_addr = self.state.ctypes.data
 
     def _remember(self, rows: np.ndarray) -> None:
@@ -126,7 +127,7 @@ class RunContext:
         if count >= len(rows):  # the recorder grows as the rows come; memmove can't check
             rows = recorder.grow()
         self.state[0] = t
-        if self._contiguous:
+        if self.contiguous:
             if rows is not self._rows:
                 self._remember(rows)
             ctypes.memmove(
@@ -468,6 +469,7 @@ class FixedStep(Algorithm):
             state_c=ctx.state_c,
             recorder=ctx.recorder,
             record_slots=plan.record_slots,
+            contiguous=ctx.contiguous,
             record_every=every,
         )
         state_c = ctx.state_c
@@ -487,7 +489,7 @@ class FixedStep(Algorithm):
         n1 = 0
         try:
             while n1 < stop_after:
-                n_end = n1 + span if n1 + span < stop_after else stop_after
+                n_end = min(n1 + span, stop_after)
                 n1, next_record = steps.run(n1, n_end, next_record, stop_after)
                 if steps.ended:  # an FMU asked to end the run in step n1 - 1
                     n = n1 - 1

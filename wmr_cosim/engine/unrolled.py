@@ -22,7 +22,7 @@ import ctypes
 import functools
 from collections.abc import Callable, Sequence
 from types import CodeType
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -55,6 +55,7 @@ class Steps:
         state_c: the same memory as a ctypes array.
         recorder: the rows recorded.
         record_slots: the slots of the recorded columns.
+        contiguous: they are the first slots in order (a row is one memmove).
         record_every: the base steps between two rows.
     """
 
@@ -70,14 +71,13 @@ class Steps:
         state_c: Any,
         recorder: Recorder,
         record_slots: np.ndarray,
+        contiguous: bool,
         record_every: int,
     ):
         #: the instances that asked to end the run during the last macro step run
         self.ended: list[Instance] = []
-        self._chunk_scopes: list[tuple[dict[str, Any], list[str]]] = []
         self.recorder = recorder
         slots = record_slots
-        contiguous = bool(np.array_equal(slots, np.arange(len(slots))))
         namespace: dict[str, Any] = {
             "t0": float(start_time),
             "h": float(base_step),
@@ -92,13 +92,13 @@ class Steps:
             "nb": 8 * len(slots),
         }
         pairs = list(zip(hots, multiples, strict=True))
-        chunks: list[str] = []  # the sources of the chunk functions (large systems)
+        chunks: list[_Chunk] = []  # large systems: functions of CHUNK instances each
         if len(pairs) <= CHUNK:
             blocks = [_Block(i, hot, int(m), namespace, self.ended) for i, (hot, m) in
                       enumerate(pairs)]  # fmt: skip
             plain, full = _body(blocks, jacobi, False), _body(blocks, jacobi, True)
         else:
-            plain, full = self._chunks(pairs, jacobi, namespace, chunks)
+            plain, full, chunks = _chunks(pairs, jacobi, namespace, self.ended)
         every = int(record_every)
         if contiguous:  # the recorded columns are the first slots in order: one memmove
             head = ["rows = R.rows", "base = rows.ctypes.data", "stride = rows.strides[0]"]
@@ -128,71 +128,17 @@ class Steps:
         source = [f"def make({', '.join(namespace)}):"] + _indent(lines, 4)
         source.append("    return steps")
         #: the function's source (for a reader, and for the tests)
-        self.source = "".join(chunks) + "\n".join(source) + "\n"
+        self.source = "".join(chunk.source for chunk in chunks) + "\n".join(source) + "\n"
         scope: dict[str, Any] = {}
         exec(_compiled(self.source), scope)
-        for k, (local, names) in enumerate(self._chunk_scopes):
-            made = scope[f"make_{k}"](*local.values())
-            for name, fn in zip(names, made, strict=True):
+        for k, chunk in enumerate(chunks):
+            made = scope[f"make_{k}"](*chunk.objects.values())
+            for name, fn in zip(chunk.functions, made, strict=True):
                 namespace[name] = fn
         # positional: matching thousands of keywords to parameters is quadratic in their number
         self._steps: Callable[[int, int, int, int], tuple[int, int]] = scope["make"](
             *namespace.values()
         )
-
-    def _chunks(
-        self,
-        pairs: list[tuple[HotCalls, int]],
-        jacobi: bool,
-        namespace: dict[str, Any],
-        sources: list[str],
-    ) -> tuple[list[str], list[str]]:
-        """A system of more than :data:`CHUNK` instances: each run of CHUNK instances gets
-        functions of its own (Gauss-Seidel: the plain and the full step; Jacobi: the inputs,
-        and the plain and the full steps and reads), which the loop calls in order. CPython
-        compiles one function with tens of thousands of closure cells in time that grows
-        faster than their number; in chunks it grows with it.
-
-        Returns:
-            The loop's lines of a plain and of a full step; the chunks' sources are appended
-            to ``sources`` and their makers noted in ``_chunk_scopes``, and ``namespace``
-            gets a placeholder for each function (set once they are made).
-        """
-        plain: list[str] = []
-        full: list[str] = []
-        inputs: list[str] = []
-        for k, first in enumerate(range(0, len(pairs), CHUNK)):
-            local: dict[str, Any] = {"S": namespace["S"]}
-            blocks = [_Block(i, hot, int(m), local, self.ended) for i, (hot, m) in
-                      enumerate(pairs[first : first + CHUNK], start=first)]  # fmt: skip
-            if jacobi:
-                pieces = {
-                    "inputs": [line for b in blocks for line in b.due(b.inputs())],
-                    "plain": _steps_and_reads(blocks, full=False),
-                    "full": _steps_and_reads(blocks, full=True),
-                }
-            else:
-                pieces = {"plain": _body(blocks, False, False), "full": _body(blocks, False, True)}
-            names = []
-            source = [f"def make_{k}({', '.join(local)}):"]
-            for piece, lines in pieces.items():
-                if not lines:
-                    continue
-                name = f"{piece}_{k}"
-                names.append(name)
-                namespace[name] = None
-                source += [f"    def {name}(n, t):"] + _indent(lines, 8)
-                call = f"{name}(n, t)"
-                if piece == "inputs":
-                    inputs.append(call)
-                elif piece == "plain":
-                    plain.append(call)
-                else:
-                    full.append(call)
-            source.append(f"    return {', '.join(names)}," if names else "    return ()")
-            sources.append("\n".join(source) + "\n")
-            self._chunk_scopes.append((local, names))
-        return inputs + plain, inputs + full
 
     def run(self, n0: int, n_end: int, next_record: int, stop: int) -> tuple[int, int]:
         """Run macro steps ``n0 ... n_end - 1``, recording a row after each step that ends at
@@ -219,6 +165,62 @@ class Steps:
         return self._steps(n0, n_end, next_record, stop)
 
 
+class _Chunk(NamedTuple):
+    """The functions of CHUNK instances: their maker's source, its arguments, their names."""
+
+    source: str
+    objects: dict[str, Any]
+    functions: list[str]
+
+
+def _chunks(
+    pairs: list[tuple[HotCalls, int]],
+    jacobi: bool,
+    namespace: dict[str, Any],
+    ended: list[Instance],
+) -> tuple[list[str], list[str], list[_Chunk]]:
+    """A system of more than :data:`CHUNK` instances: each run of CHUNK instances gets
+    functions of its own (Gauss-Seidel: the plain and the full step; Jacobi: the inputs,
+    and the plain and the full steps and reads), which the loop calls in order. CPython
+    compiles one function with tens of thousands of closure cells in time that grows
+    faster than their number; in chunks it grows with it.
+
+    Returns:
+        The loop's lines of a plain and of a full step, and the chunks (``make_K`` in their
+        sources); ``namespace`` gets a placeholder for each function, set once it is made.
+    """
+    plain: list[str] = []
+    full: list[str] = []
+    inputs: list[str] = []
+    calls = {"inputs": inputs, "plain": plain, "full": full}  # the loop's calls, by piece
+    chunks = []
+    for k, first in enumerate(range(0, len(pairs), CHUNK)):
+        local: dict[str, Any] = {"S": namespace["S"]}
+        blocks = [_Block(i, hot, int(m), local, ended) for i, (hot, m) in
+                  enumerate(pairs[first : first + CHUNK], start=first)]  # fmt: skip
+        if jacobi:
+            pieces = {
+                "inputs": _inputs(blocks),
+                "plain": _steps_and_reads(blocks, full=False),
+                "full": _steps_and_reads(blocks, full=True),
+            }
+        else:
+            pieces = {"plain": _body(blocks, False, False), "full": _body(blocks, False, True)}
+        names = []
+        source = [f"def make_{k}({', '.join(local)}):"]
+        for piece, lines in pieces.items():
+            if not lines:
+                continue
+            name = f"{piece}_{k}"
+            names.append(name)
+            namespace[name] = None
+            source += [f"    def {name}(n, t):"] + _indent(lines, 8)
+            calls[piece].append(f"{name}(n, t)")
+        source.append(f"    return {', '.join(names)}," if names else "    return ()")
+        chunks.append(_Chunk("\n".join(source) + "\n", local, names))
+    return inputs + plain, inputs + full, chunks
+
+
 @functools.lru_cache(maxsize=32)
 def _compiled(source: str) -> CodeType:
     """The code of ``source`` (kept: the runs of a sweep or a benchmark write the same)."""
@@ -233,12 +235,16 @@ def _indent(lines: list[str], spaces: int) -> list[str]:
 def _body(blocks: list[_Block], jacobi: bool, full: bool) -> list[str]:
     """One macro step from ``t``: the blocks in order (Jacobi: every due input first)."""
     if jacobi:
-        inputs = [line for block in blocks for line in block.due(block.inputs())]
-        return inputs + _steps_and_reads(blocks, full)
+        return _inputs(blocks) + _steps_and_reads(blocks, full)
     lines: list[str] = []
     for block in blocks:
         lines += block.due(block.inputs() + block.step() + block.outputs(full))
     return lines
+
+
+def _inputs(blocks: list[_Block]) -> list[str]:
+    """Jacobi's first half: each due block sets its inputs."""
+    return [line for block in blocks for line in block.due(block.inputs())]
 
 
 def _steps_and_reads(blocks: list[_Block], full: bool) -> list[str]:
