@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields
 
 GRAVITY = 9.80665  # m/s^2, standard gravity
@@ -701,6 +702,7 @@ def rk4_step(
     p: PlantParameters,
     c: DerivedConstants,
     load_force: float = 0.0,
+    rates: Callable[..., list[float]] | None = None,
 ) -> list[float]:
     """One classical Runge-Kutta step of length h [s] with the voltages held (zero-order hold).
 
@@ -712,8 +714,10 @@ def rk4_step(
         p: the vehicle's :class:`PlantParameters`.
         c: its lumped constants, :func:`derived_constants` of ``p``.
         load_force: resistive force at R [N], held over the step.
+        rates: the derivative function (None: :func:`derivatives`; the quasi-static plant
+            passes :func:`derivatives_quasi_static`).
     """
-    f = derivatives
+    f = rates or derivatives
     k1 = f(state, u_drive, u_steer, p, c, load_force)
     s2 = [s + 0.5 * h * k for s, k in zip(state, k1, strict=True)]
     k2 = f(s2, u_drive, u_steer, p, c, load_force)
@@ -910,17 +914,6 @@ def advance_quasi_static(
     h_max = max_substep if max_substep is not None else max_stable_substep_quasi_static(p, c)
     n = max(1, math.ceil(step / h_max - 1e-9))
     h = step / n
-    f = derivatives_quasi_static
     for _ in range(n):
-        k1 = f(state, u_drive, u_steer, p, c, load_force)
-        s2 = [s + 0.5 * h * k for s, k in zip(state, k1, strict=True)]
-        k2 = f(s2, u_drive, u_steer, p, c, load_force)
-        s3 = [s + 0.5 * h * k for s, k in zip(state, k2, strict=True)]
-        k3 = f(s3, u_drive, u_steer, p, c, load_force)
-        s4 = [s + h * k for s, k in zip(state, k3, strict=True)]
-        k4 = f(s4, u_drive, u_steer, p, c, load_force)
-        state = [
-            s + h / 6.0 * (a + 2.0 * b + 2.0 * cc + d)
-            for s, a, b, cc, d in zip(state, k1, k2, k3, k4, strict=True)
-        ]
+        state = rk4_step(state, u_drive, u_steer, h, p, c, load_force, derivatives_quasi_static)
     return with_quasi_static_currents(state, u_drive, u_steer, p)
