@@ -43,7 +43,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from common import HERE, write_json
+from common import HERE, plot_error_against_cost, write_json
 
 from wmr_cosim.engine.adaptive import AdaptiveSettings, step_statistics
 from wmr_cosim.robot.monolithic import run_monolithic
@@ -137,12 +137,6 @@ def profile_adaptive(sc, tolerance: float) -> dict[str, float]:
 
 def plot(data: dict, path: Path) -> Path:
     """Error against wall time: left the scaled motion error, right the cross-track error."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.6))
     series = (
         ("fixed", "o-", "fixed step", "step"),
         ("adaptive", "s-", "adaptive, step doubling", "tolerance"),
@@ -150,40 +144,8 @@ def plot(data: dict, path: Path) -> Path:
         ("adaptive_difference", "^-", "adaptive, signal difference", "tolerance"),
     )
     offsets = {"fixed": (5, 4), "adaptive": (5, -10), "adaptive_difference": (6, -2)}
-    for ax, metric, ylabel in (
-        (axes[0], "error", "max scaled deviation of x, y, theta, alpha, v"),
-        (axes[1], "e_y_error_m", "max deviation of e_y [m]"),
-    ):
-        for key, marker, label, annotate in series:
-            runs = data.get(key, [])
-            if not runs:
-                continue
-            ax.loglog([r["wall_s"] for r in runs], [r[metric] for r in runs], marker, label=label)
-            if annotate is None:
-                continue
-            for r in runs:
-                text = f"{r['step'] * 1e3:g} ms" if annotate == "step" else f"{r['tolerance']:g}"
-                ax.annotate(
-                    text,
-                    (r["wall_s"], r[metric]),
-                    textcoords="offset points",
-                    xytext=offsets[key],
-                    fontsize=7,
-                )
-        ax.set_xlabel("wall time of the run [s] (median)")
-        ax.set_ylabel(ylabel)
-        ax.grid(True, which="both", alpha=0.3)
-    axes[0].legend(fontsize=7)
-    fig.suptitle(
-        f"Fig. 4, {data['stop_time']:g} s, path controller at every step: error against cost "
-        "(labels: fixed step, or tolerance)",
-        fontsize=10,
-    )
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    title = "error against cost (labels: fixed step, or tolerance)"
+    return plot_error_against_cost(data, path, series, title, offsets)
 
 
 def git_state() -> dict[str, str]:

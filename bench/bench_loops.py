@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 from bench_adaptive import errors, git_state
 from bench_adaptive import scenario as fig4_scenario
-from common import HERE, write_json
+from common import HERE, plot_error_against_cost, write_json
 
 from wmr_cosim.engine.adaptive import AdaptiveSettings
 from wmr_cosim.engine.options import LoopSettings
@@ -95,50 +95,14 @@ def loop_cost(repeats: int) -> dict:
 
 def plot(data: dict, path: Path) -> Path:
     """Error against wall time on Fig. 4: fixed steps, strong coupling, adaptive steps."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.6))
     series = (
         ("fixed", "o-", "Gauss-Seidel, fixed step", "step"),
         ("strong_fixed_point", "D-", "strong coupling (iterate), fixed point", "step"),
         ("strong_newton", "v-", "strong coupling (iterate), Newton", "step"),
         ("adaptive", "s-", "adaptive, step doubling", "tolerance"),
     )
-    for ax, metric, ylabel in (
-        (axes[0], "error", "max scaled deviation of x, y, theta, alpha, v"),
-        (axes[1], "e_y_error_m", "max deviation of e_y [m]"),
-    ):
-        for key, marker, label, annotate in series:
-            runs = data.get(key, [])
-            if not runs:
-                continue
-            ax.loglog([r["wall_s"] for r in runs], [r[metric] for r in runs], marker, label=label)
-            for r in runs:
-                text = f"{r['step'] * 1e3:g} ms" if annotate == "step" else f"{r['tolerance']:g}"
-                ax.annotate(
-                    text,
-                    (r["wall_s"], r[metric]),
-                    textcoords="offset points",
-                    xytext=(5, 3),
-                    fontsize=7,
-                )
-        ax.set_xlabel("wall time of the run [s] (median)")
-        ax.set_ylabel(ylabel)
-        ax.grid(True, which="both", alpha=0.3)
-    axes[0].legend(fontsize=7)
-    fig.suptitle(
-        f"Fig. 4, {data['stop_time']:g} s, path controller at every step: strong coupling "
-        "against fixed and adaptive steps (labels: step, or tolerance)",
-        fontsize=10,
-    )
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    title = "strong coupling against fixed and adaptive steps (labels: step, or tolerance)"
+    return plot_error_against_cost(data, path, series, title)
 
 
 def main() -> None:

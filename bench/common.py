@@ -85,3 +85,62 @@ def write_json(name: str, data: dict) -> Path:
     path = out / f"{name}.json"
     path.write_text(json.dumps({"machine": machine(), **data}, indent=2) + "\n")
     return path
+
+
+def plot_error_against_cost(
+    data: dict,
+    path: Path,
+    series: tuple[tuple[str, str, str, str | None], ...],
+    title: str,
+    offsets: dict[str, tuple[int, int]] | None = None,
+) -> Path:
+    """Error against wall time on Fig. 4, two panels: the scaled motion error and the
+    cross-track error. Used by bench_adaptive.py and bench_loops.py.
+
+    Args:
+        data: the benchmark's results: ``data[key]`` a list of runs with ``wall_s``,
+            ``error``, ``e_y_error_m`` and ``step`` or ``tolerance``; ``data["stop_time"]``.
+        path: the PNG to write.
+        series: (key in data, matplotlib marker, legend label, what labels each point:
+            ``"step"``, ``"tolerance"`` or None).
+        title: the figure title after "Fig. 4, STOP s, path controller at every step: ".
+        offsets: the label offset of each series in points (default (5, 3)).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.6))
+    for ax, metric, ylabel in (
+        (axes[0], "error", "max scaled deviation of x, y, theta, alpha, v"),
+        (axes[1], "e_y_error_m", "max deviation of e_y [m]"),
+    ):
+        for key, marker, label, annotate in series:
+            runs = data.get(key, [])
+            if not runs:
+                continue
+            ax.loglog([r["wall_s"] for r in runs], [r[metric] for r in runs], marker, label=label)
+            if annotate is None:
+                continue
+            for r in runs:
+                text = f"{r['step'] * 1e3:g} ms" if annotate == "step" else f"{r['tolerance']:g}"
+                ax.annotate(
+                    text,
+                    (r["wall_s"], r[metric]),
+                    textcoords="offset points",
+                    xytext=(offsets or {}).get(key, (5, 3)),
+                    fontsize=7,
+                )
+        ax.set_xlabel("wall time of the run [s] (median)")
+        ax.set_ylabel(ylabel)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(
+        f"Fig. 4, {data['stop_time']:g} s, path controller at every step: {title}", fontsize=10
+    )
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
