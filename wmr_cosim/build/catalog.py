@@ -10,7 +10,7 @@ import hashlib
 import json
 import os
 import zipfile
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -138,3 +138,34 @@ class BuildReport:
     model_name: str
     path: Path
     rebuilt: bool
+
+
+def build_each(
+    names: Iterable[str],
+    path_of: Callable[[str], Path],
+    up_to_date: Callable[[str], bool],
+    build_one: Callable[[str], object],
+    force: bool,
+    log: Callable[[str], None] | None,
+) -> list[BuildReport]:
+    """The builders' loop: each FMU built unless up to date (``force``: always), each said
+    in ``log`` as ``PATH: up to date`` or ``PATH: built``.
+
+    Args:
+        names: the components to build.
+        path_of: the FMU file of a component.
+        up_to_date: whether a component's FMU is current.
+        build_one: builds one component (raises BuildError on failure).
+        force: build even what is up to date.
+        log: where to say what was done (None: nowhere).
+    """
+    reports = []
+    for name in names:
+        path = path_of(name)
+        rebuilt = force or not up_to_date(name)
+        if rebuilt:
+            build_one(name)
+        if log:
+            log(f"{path}: {'built' if rebuilt else 'up to date'}")
+        reports.append(BuildReport(name, path, rebuilt))
+    return reports

@@ -45,6 +45,7 @@ from wmr_cosim.build.catalog import (
     COMPONENTS,
     COMPONENTS_DIR,
     BuildReport,
+    build_each,
     built_hash,
     fmu_path,
     source_hash,
@@ -651,19 +652,18 @@ def _builder(fmi_version: str) -> Callable[..., list[BuildReport]]:
                 )
             _REPORTED_NO_COMPILER.add(Path(dest))
             return []
-        reports = []
-        for name in wanted:
-            path = fmu_path(name, dest, "native", fmi_version)
-            if not force and built_hash(path) == native_hash(name, fmi_version):
-                if log:
-                    log(f"{path}: up to date")
-                reports.append(BuildReport(name, path, False))
-                continue
-            build_one(name, fmi_version, dest, compiler)
-            if log:
-                log(f"{path}: built")
-            reports.append(BuildReport(name, path, True))
-        return reports
+
+        def path_of(name: str) -> Path:
+            return fmu_path(name, dest, "native", fmi_version)
+
+        return build_each(
+            wanted,
+            path_of,
+            lambda n: built_hash(path_of(n)) == native_hash(n, fmi_version),
+            lambda n: build_one(n, fmi_version, dest, compiler),
+            force,
+            log,
+        )
 
     build_all.__doc__ = f"Build the native FMI {fmi_version} edition of ``names`` (registry)."
     return build_all

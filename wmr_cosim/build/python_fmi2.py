@@ -23,6 +23,7 @@ from wmr_cosim.build.catalog import (
     COMPONENTS,
     COMPONENTS_DIR,
     BuildReport,
+    build_each,
     fmu_path,
     is_stale,
     source_hash,
@@ -35,15 +36,9 @@ def build_all(
     names: list[str], dest: Path, force: bool, log: Callable[[str], None] | None
 ) -> list[BuildReport]:
     """Build the primary edition of ``names`` into ``dest`` (the builder of the registry)."""
-    reports = []
-    for name in names:
-        path = fmu_path(name, dest)
-        if not force and not is_stale(name, dest):
-            if log:
-                log(f"{path}: up to date")
-            reports.append(BuildReport(name, path, False))
-            continue
-        # a fresh interpreter per FMU (see python_fmi2)
+
+    def build_one(name: str) -> None:
+        # a fresh interpreter per FMU (see the module docstring)
         proc = subprocess.run(
             [sys.executable, "-m", "wmr_cosim.build.python_fmi2", name, str(dest)],
             capture_output=True,
@@ -51,10 +46,10 @@ def build_all(
         )
         if proc.returncode != 0:
             raise BuildError(f"building {name} failed:\n{proc.stderr.strip()}")
-        if log:
-            log(f"{path}: built")
-        reports.append(BuildReport(name, path, True))
-    return reports
+
+    return build_each(
+        names, lambda n: fmu_path(n, dest), lambda n: not is_stale(n, dest), build_one, force, log
+    )
 
 
 def _build_one(model_name: str, dest: Path) -> Path:

@@ -33,6 +33,7 @@ from wmr_cosim.build.catalog import (
     COMPONENTS,
     COMPONENTS_DIR,
     BuildReport,
+    build_each,
     built_hash,
     fmu_path,
     source_hash,
@@ -79,14 +80,8 @@ def build_all(
     names: list[str], dest: Path, force: bool, log: Callable[[str], None] | None
 ) -> list[BuildReport]:
     """Build the FMI 3.0 edition of ``names`` into ``dest`` (the builder of the registry)."""
-    reports = []
-    for name in names:
-        path = fmu_path(name, dest, *EDITION)
-        if not force and not is_stale3(name, dest):
-            if log:
-                log(f"{path}: up to date")
-            reports.append(BuildReport(name, path, False))
-            continue
+
+    def build_one(name: str) -> None:
         proc = subprocess.run(
             [sys.executable, "-m", "wmr_cosim.build.python_fmi3", name, str(dest)],
             capture_output=True,
@@ -94,10 +89,15 @@ def build_all(
         )
         if proc.returncode != 0:
             raise BuildError(f"building {name} (FMI 3.0) failed:\n{proc.stderr.strip()}")
-        if log:
-            log(f"{path}: built")
-        reports.append(BuildReport(name, path, True))
-    return reports
+
+    return build_each(
+        names,
+        lambda n: fmu_path(n, dest, *EDITION),
+        lambda n: not is_stale3(n, dest),
+        build_one,
+        force,
+        log,
+    )
 
 
 def _entry_script(model_name: str, model_exchange: bool, doc: str) -> str:
