@@ -46,22 +46,22 @@ C_HOST = ROOT / "tests" / "c_host" / "cosim_host.c"
 _LOOP_TIME: list[float] = []
 
 
-def _timed_loop(original):
-    """Wrap the fixed-step algorithm's run() to measure the stepping loop alone (no
-    extraction, loading, instantiation, initialization or teardown)."""
+def _timed(fn, spent):
+    """``fn`` that hands its wall time [s] to ``spent`` after each call."""
 
-    def loop(self, *args, **kwargs):
+    def wrapper(*args, **kwargs):
         t = time.perf_counter()
         try:
-            return original(self, *args, **kwargs)
+            return fn(*args, **kwargs)
         finally:
-            _LOOP_TIME.append(time.perf_counter() - t)
+            spent(time.perf_counter() - t)
 
-    return loop
+    return wrapper
 
 
-FixedStep.run = _timed_loop(FixedStep.run)
-CallFloor.run = _timed_loop(CallFloor.run)
+# the stepping loop alone (no extraction, loading, instantiation, initialization or teardown)
+FixedStep.run = _timed(FixedStep.run, _LOOP_TIME.append)
+CallFloor.run = _timed(CallFloor.run, _LOOP_TIME.append)
 
 
 def master(path: Path) -> float:
@@ -118,21 +118,17 @@ def where_the_time_goes(path: Path, repeats: int) -> dict[str, float]:
     }
     spent: dict[str, float] = {}
 
-    def timed(name, fn):
-        def wrapper(*args, **kwargs):
-            t = time.perf_counter()
-            try:
-                return fn(*args, **kwargs)
-            finally:
-                spent[name] = spent.get(name, 0.0) + time.perf_counter() - t
+    def add_to(name):
+        def add(seconds):
+            spent[name] = spent.get(name, 0.0) + seconds
 
-        return wrapper
+        return add
 
     originals = {name: getattr(owner, attr) for name, (owner, attr) in phases.items()}
     samples: dict[str, list[float]] = {name: [] for name in [*phases, "whole run"]}
     try:
         for name, (owner, attr) in phases.items():
-            setattr(owner, attr, timed(name, originals[name]))
+            setattr(owner, attr, _timed(originals[name], add_to(name)))
         for _ in range(repeats):
             spent.clear()
             t = time.perf_counter()
