@@ -46,9 +46,11 @@ def loop_fmus(tmp_path_factory) -> dict[str, Path]:
     for stem, text, options in (
         ("loop_fn", fn, {"canGetAndSetFMUstate": True}),
         ("loop_fn_nostate", fn.replace("class LoopFn(", "class LoopFnNoState("), {}),
-        (
+        (  # the master tests' integrator, with FMU state (another module name: see above)
             "loop_integrator",
-            (SOURCES / "loop_integrator.py").read_text(),
+            (SOURCES / "tst_integrator.py")
+            .read_text()
+            .replace("class TstIntegrator(", "class LoopIntegrator("),
             {"canGetAndSetFMUstate": True},
         ),
         ("loop_latch", (SOURCES / "loop_latch.py").read_text(), {"canGetAndSetFMUstate": True}),
